@@ -13,7 +13,10 @@ same stage (Figs. 18-19: the deck lifts up). Here:
   ``n_cycles`` (default 20) lies within ``tol`` (default 1 %) of their mean (plus ``atol``, for records
   that decay to zero); ``settle_time`` is the start of the earliest cycle from which all later cycles
   satisfy the same bound;
-* :func:`upcrossing_times` -- mean up-crossings of a history (cycle starts of the paper's ``T_n``).
+* :func:`upcrossing_times` -- mean up-crossings of a history (cycle starts of the paper's ``T_n``);
+* :func:`lco_extrapolation` -- the LCO amplitude ``A_inf`` of a run that has not settled yet, from its
+  cycle amplitudes fitted by ``A_inf + b exp(-t/tau)`` (the approach to a stable LCO is exponential near
+  it; ``tau`` = the attraction time, given or fitted).
 
 Amplitude here is half the peak-to-peak of the whole history, as the paper's stable amplitudes; the
 amplitude of each harmonic component is :func:`taichi_flutter.analysis.harmonics.harmonic_components`.
@@ -38,7 +41,7 @@ import numpy as np
 from taichi_flutter.analysis.spectra import fundamental_frequency, parabolic_peak
 
 __all__ = ["CycleEnvelope", "cycle_envelope", "StableAmplitude", "stable_amplitude", "upcrossing_times",
-           "SETTLE_N_CYCLES", "SETTLE_TOL"]
+           "LCOExtrapolation", "lco_extrapolation", "SETTLE_N_CYCLES", "SETTLE_TOL"]
 
 SETTLE_N_CYCLES = 20
 SETTLE_TOL = 0.01
@@ -348,3 +351,93 @@ def upcrossing_times(x, fs: float, level: float | None = None):
     y = x - (x.mean() if level is None else float(level))
     i = np.flatnonzero((y[:-1] < 0.0) & (y[1:] >= 0.0))
     return (i + y[i] / (y[i] - y[i + 1])) / fs
+
+
+@dataclass
+class LCOExtrapolation:
+    """LCO amplitude extrapolated from a cycle envelope (result of :func:`lco_extrapolation`).
+
+    Attributes
+    ----------
+    amplitude : float
+        ``A_inf`` (units of the amplitudes).
+    tau : float
+        Attraction time (s): given, or fitted (NaN when the envelope is flat within round-off: then
+        ``amplitude`` is its mean).
+    tau_fitted : bool
+        Whether ``tau`` was fitted.
+    offset : float
+        ``b``: the envelope's distance from ``A_inf`` at the first cycle used (units of the amplitudes).
+    residual : float
+        Largest |fit - envelope| (units of the amplitudes).
+    covered : float
+        Record length used / tau: the extrapolation is trustworthy when the record covers ~1 tau or more
+        (the remaining distance ``b exp(-T/tau)`` is then measured, not guessed).
+    n_cycles : int
+        Cycles used.
+    """
+
+    amplitude: float
+    tau: float
+    tau_fitted: bool
+    offset: float
+    residual: float
+    covered: float
+    n_cycles: int
+
+
+def lco_extrapolation(t, amplitude, tau: float | None = None, *, skip: int = 2) -> LCOExtrapolation:
+    """LCO amplitude of a run approaching a stable limit cycle, from its cycle envelope.
+
+    Near a stable LCO the amplitude obeys ``dA/dt = -(A - A_inf) / tau`` (the linearised amplitude
+    equation; for Landau's ``dA/dt = s A (1 - A^2/A_inf^2)``, ``tau = 1/(2 s)``), so the cycle amplitudes
+    are fitted by ``A_inf + b exp(-(t - t_1)/tau)``: linear least squares for a given ``tau`` (e.g. the
+    frequency domain's ``1/(omega A dxi/dA)``), else ``tau`` is fitted too (a log-spaced scan of linear
+    fits, refined by :func:`scipy.optimize.minimize_scalar`).
+
+    Parameters
+    ----------
+    t : array_like (n,)
+        Cycle times (s), e.g. ``CycleEnvelope.t_center``.
+    amplitude : array_like (n,)
+        Cycle amplitudes (NaN entries are dropped).
+    tau : float, optional
+        Attraction time (s); fitted when None.
+    skip : int
+        First cycles left out (the start-up of the run).
+
+    Returns
+    -------
+    LCOExtrapolation
+    """
+    from scipy.optimize import minimize_scalar
+
+    t, a = np.asarray(t, dtype=float).ravel(), np.asarray(amplitude, dtype=float).ravel()
+    ok = np.isfinite(t) & np.isfinite(a)
+    t, a = t[ok][skip:], a[ok][skip:]
+    if len(a) < 4:
+        raise ValueError(f"{len(a)} cycles after skipping {skip}: at least 4 are needed to extrapolate")
+    ts = t - t[0]
+    span = float(ts[-1])
+
+    def fit(tau_):
+        G = np.stack([np.ones_like(ts), np.exp(-ts / tau_)], axis=1)
+        coef, *_ = np.linalg.lstsq(G, a, rcond=None)
+        return coef, float(np.abs(G @ coef - a).max()), float(np.sum((G @ coef - a) ** 2))
+
+    if tau is not None:
+        if not tau > 0:
+            raise ValueError(f"tau {tau!r} must be > 0 s")
+        coef, res, _ = fit(float(tau))
+        return LCOExtrapolation(float(coef[0]), float(tau), False, float(coef[1]), res, span / float(tau), len(a))
+    if np.ptp(a) <= 1e-9 * max(np.abs(a).max(), 1e-300):
+        return LCOExtrapolation(float(a.mean()), float("nan"), True, 0.0, float(np.ptp(a)), float("nan"), len(a))
+    grid = span * np.logspace(-2, 2, 41)
+    sse = [fit(g)[2] for g in grid]
+    k = int(np.argmin(sse))
+    lo, hi = np.log(grid[max(k - 1, 0)]), np.log(grid[min(k + 1, len(grid) - 1)])
+    best = minimize_scalar(lambda z: fit(np.exp(z))[2], bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-6})
+    tau_f = float(np.exp(best.x))
+    coef, res, _ = fit(tau_f)
+    return LCOExtrapolation(float(coef[0]), tau_f, True, float(coef[1]), res, span / tau_f, len(a))

@@ -5,7 +5,8 @@
 
 Cases 1-2: frequency domain (full-mode, nonlinear LCO branch) at xi = 0 and 0.3 %; cases 3-6: one batched
 explicit run per geometry (stress stiffening, large deformation) with every speed and both dampings as
-cases, self-excited forces with a live amplitude tracker, from a small perturbation in T-S-1. Then the
+cases, self-excited forces with a live amplitude tracker, each speed started in the frequency-domain LCO's
+flutter-branch motion (``--start perturbation``: from a small perturbation in T-S-1). Then the
 analysis (stable amplitudes, means, spans, spectra, harmonics, aerodynamic work) and OUTDIR/ with
 summary.json, report.md, figures (PNG) and results_<geometry>.h5. ``--quick``: three speeds of the list and
 60 s per case (a smoke run of a few minutes on 2 cores). The expected run time is printed first.
@@ -34,9 +35,18 @@ def register(sub):
     p.add_argument("--rayleigh-modes", default="V-S-1,T-S-1", help="the two Rayleigh modes (labels)")
     p.add_argument("--branch", default="T-S-1", help="flutter branch (mode label)")
     p.add_argument("--perturbation", type=float, default=0.5, help="initial torsional amplitude in the branch's mode (deg)")
+    p.add_argument("--start", default="lco", metavar="lco[:FACTOR]|perturbation",
+                   help="initial state: 'lco' (default) starts each speed with a stable frequency-domain LCO in that "
+                        "LCO's flutter-branch motion (x FACTOR, default 1) with steady lag states, the other speeds "
+                        "from --perturbation; 'perturbation' starts every speed from --perturbation")
+    p.add_argument("--damped-speeds", default=None,
+                   help="wind speeds of the damped batches (start:stop:step or comma list; default --speeds)")
     p.add_argument("--amplitudes", default="1:14:1", help="frequency-domain amplitude grid (deg)")
     p.add_argument("--modes", type=int, default=30, help="structural modes computed (labels, branch start)")
     p.add_argument("--rho", type=float, default=1.225, help="air density (kg/m^3)")
+    p.add_argument("--reuse", action="store_true",
+                   help="take each time-domain batch from its results file in OUTDIR when it was run with the same "
+                        "model, aerodynamics and settings (re-analysis; resuming an interrupted study)")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.set_defaults(func=run)
     return p
@@ -57,12 +67,19 @@ def run(args) -> int:
     except ValueError:
         raise UserError(f"--dampings {args.dampings!r}: give a comma list of damping ratios, e.g. 0,0.003") from None
     rmodes = tuple(m.strip() for m in args.rayleigh_modes.split(","))
+    start, _, factor = args.start.partition(":")
+    try:
+        start_factor = float(factor) if factor else 1.0
+    except ValueError:
+        raise UserError(f"--start {args.start!r}: the factor after ':' must be a number, e.g. lco:0.9") from None
+    damped = parse_range(args.damped_speeds, "--damped-speeds") if args.damped_speeds else None
     try:
         cfg = StudyConfig(args.model, args.rf or args.fd, speeds, dampings=dampings,
                           geometries=tuple(g.strip() for g in args.geometries.split(",")), rayleigh_modes=rmodes,
                           branch=args.branch, duration=duration, perturbation_deg=args.perturbation,
                           amplitudes_deg=parse_range(args.amplitudes, "--amplitudes"), rho=args.rho,
-                          n_modes=args.modes, quick=args.quick)
+                          n_modes=args.modes, quick=args.quick, start=start, start_factor=start_factor,
+                          damped_speeds=damped, reuse=args.reuse)
         summary = run_study(cfg, args.out, progress=not args.no_progress)
     except (ValueError, KeyError) as exc:
         raise UserError(str(exc)) from None

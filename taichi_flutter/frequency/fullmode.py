@@ -795,6 +795,9 @@ class NonlinearResult:
     stats: dict
     seconds: float
     structural_damping: dict
+    #: the branch point (eigenvalue, eigenvector) at each LCO of ``lco`` (same order; the nearest grid point
+    #: where the refinement did not converge): the motion a time-domain run can start in (time.flutter_start)
+    lco_points: list = field(default_factory=list)
 
     def to_json(self) -> dict:
         deg = self.amplitude_dof == "alpha"
@@ -881,7 +884,7 @@ def nonlinear_scan(solver, speeds, amplitudes, branch: int, *, scheme: str = "me
         if pts[0][i] is not None:
             first = pts[0][i]
     bar.close()
-    lcos = []
+    lcos, lco_points = [], []
     for i, U in enumerate(speeds):
         for k in range(nA - 1):
             d0, d1 = damp[k, i], damp[k + 1, i]
@@ -924,6 +927,7 @@ def nonlinear_scan(solver, speeds, amplitudes, branch: int, *, scheme: str = "me
                          "amplitude_deg" if dof == "alpha" else "amplitude_m":
                              float(np.rad2deg(A_lco)) if dof == "alpha" else float(A_lco),
                          "frequency": float(f_lco), "stable": bool(stable), "span": span})
+            lco_points.append(pt if pt is not None and pt.converged else pts[k][i])
     stats = {k: v - stats0.get(k, 0) for k, v in solver.stats.items()}
     stats.update({"grid_points": nA * nU, "converged_points": int(conv.sum()),
                   "eigen_solves_per_point": float(iters[conv].mean()) if conv.any() else None,
@@ -932,4 +936,4 @@ def nonlinear_scan(solver, speeds, amplitudes, branch: int, *, scheme: str = "me
     stats["eigen_solves_per_second"] = stats["eigen_solves"] / secs if secs > 0 else None
     xm = {"index": i_max, "node_id": int(prob.model.node_ids[prob.deck.nodes[i_max]]), "x": float(prob.deck.x[i_max])}
     return NonlinearResult(name or prob.mode_name(branch), branch, speeds, amplitudes, damp, freq, nodeA, iters, conv,
-                           xm, prob.deck.x, dof, lcos, stats, secs, dict(prob.rayleigh))
+                           xm, prob.deck.x, dof, lcos, stats, secs, dict(prob.rayleigh), lco_points)

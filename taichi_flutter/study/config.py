@@ -26,10 +26,18 @@ class StudyConfig:
     branch : flutter branch (mode label)
     duration : simulated time per case (s)
     perturbation_deg : initial torsional amplitude (deg, largest over the deck) in the branch's mode
+    start : "lco" (default): a speed with a stable frequency-domain LCO starts in that LCO's flutter-branch
+        motion at ``start_factor`` x its amplitude, with steady lag states (time.flutter_start), the others
+        from the perturbation; "perturbation": every speed from the perturbation (the paper's way: the
+        growth near U_c takes thousands of seconds)
+    start_factor : scale of the LCO start (1: at the frequency-domain LCO)
+    damped_speeds : wind speeds of the damped batches (default: ``speeds``); their step is ~5x smaller
     amplitudes_deg : amplitude grid of the frequency-domain nonlinear scan (deg)
     deck_rate, mid_rate : least sampling rates (Hz) of the deck-wide and of the mid-span recorder (raised to
         12 and 50 samples per cycle of the branch's structural frequency)
     work_speed : wind speed whose aerodynamic work per harmonic is computed (default: the highest)
+    reuse : take a batch from its results file in the output directory when that file was run with the
+        same model, aerodynamics and settings (re-analysis, or a study resumed after an interruption)
     """
 
     model_path: str
@@ -41,6 +49,9 @@ class StudyConfig:
     branch: str = "T-S-1"
     duration: float = 600.0
     perturbation_deg: float = 0.5
+    start: str = "lco"
+    start_factor: float = 1.0
+    damped_speeds: np.ndarray | None = None
     amplitudes_deg: np.ndarray = field(default_factory=lambda: np.arange(1.0, 14.5, 1.0))
     deck_rate: float = 5.0
     mid_rate: float = 50.0
@@ -48,6 +59,7 @@ class StudyConfig:
     n_modes: int = 30
     work_speed: float | None = None
     quick: bool = False
+    reuse: bool = False
 
     def __post_init__(self):
         self.speeds = np.atleast_1d(np.asarray(self.speeds, dtype=float))
@@ -61,6 +73,15 @@ class StudyConfig:
             raise ValueError(f"damping ratios must be in [0, 0.2), got {list(self.dampings)}")
         if not self.duration > 0:
             raise ValueError(f"duration {self.duration!r} must be > 0 s")
+        if self.damped_speeds is not None:
+            self.damped_speeds = np.atleast_1d(np.asarray(self.damped_speeds, dtype=float))
+            if (self.damped_speeds.size == 0 or np.any(self.damped_speeds <= 0)
+                    or np.any(np.diff(self.damped_speeds) <= 0)):
+                raise ValueError(f"damped speeds must be positive and ascending, got {self.damped_speeds.tolist()}")
+        if self.start not in ("lco", "perturbation"):
+            raise ValueError(f"start {self.start!r}: use 'lco' or 'perturbation'")
+        if not 0.0 < self.start_factor <= 2.0:
+            raise ValueError(f"start factor {self.start_factor!r} must be in (0, 2]")
         if not self.perturbation_deg > 0:
             raise ValueError(f"perturbation {self.perturbation_deg!r} deg must be > 0")
         if len(self.rayleigh_modes) != 2:
@@ -70,24 +91,32 @@ class StudyConfig:
         if self.work_speed is None:
             self.work_speed = float(self.speeds[-1])
 
+    def speeds_at(self, damping: float) -> np.ndarray:
+        """Wind speeds of the batch at structural ``damping``."""
+        return self.speeds if damping == 0 or self.damped_speeds is None else self.damped_speeds
+
     @property
     def n_cases(self) -> int:
-        """Cases per time-domain run (all speeds x all dampings in one batch)."""
-        return len(self.speeds) * len(self.dampings)
+        """Time-domain cases per geometry (every damping batch's speeds)."""
+        return sum(len(self.speeds_at(xi)) for xi in self.dampings)
 
     def estimated_seconds(self, n_nodes: int, dt_undamped: float, dt_damped: float) -> float:
         """Expected wall time of the time-domain part (s) on this project's 2-core machine: one batch per
         geometry and damping ratio, the damped ones at their smaller step."""
-        total = 0.0
-        for xi in self.dampings:
-            steps = self.duration / (dt_damped if xi > 0 else dt_undamped)
-            total += steps * len(self.speeds) * n_nodes / ESTIMATED_NODE_CASE_STEPS_PER_S + ESTIMATED_COMPILE_S
-        return len(self.geometries) * total
+        return len(self.geometries) * sum(self.batch_seconds(n_nodes, dt_damped if xi > 0 else dt_undamped, xi)
+                                          for xi in self.dampings)
+
+    def batch_seconds(self, n_nodes: int, dt: float, damping: float) -> float:
+        """Expected wall time of one batch (s): compile + steps."""
+        steps = self.duration / dt
+        return steps * len(self.speeds_at(damping)) * n_nodes / ESTIMATED_NODE_CASE_STEPS_PER_S + ESTIMATED_COMPILE_S
 
     def to_json(self) -> dict:
         return {"model": str(self.model_path), "aero": str(self.aero_path), "speeds": self.speeds.tolist(),
                 "dampings": list(self.dampings), "geometries": list(self.geometries),
                 "rayleigh_modes": list(self.rayleigh_modes), "branch": self.branch, "duration_s": self.duration,
-                "perturbation_deg": self.perturbation_deg, "amplitudes_deg": self.amplitudes_deg.tolist(),
+                "perturbation_deg": self.perturbation_deg, "start": self.start, "start_factor": self.start_factor,
+                "damped_speeds": None if self.damped_speeds is None else self.damped_speeds.tolist(),
+                "amplitudes_deg": self.amplitudes_deg.tolist(),
                 "deck_rate_hz": self.deck_rate, "mid_rate_hz": self.mid_rate, "rho": self.rho,
-                "work_speed": self.work_speed, "quick": self.quick}
+                "work_speed": self.work_speed, "quick": self.quick, "reuse": self.reuse}

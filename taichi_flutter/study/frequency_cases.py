@@ -10,7 +10,8 @@ from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, lin
 
 
 def frequency_cases(model, rf, config, B: float, progress=None) -> dict:
-    """``{damping: {"problem", "linear", "nonlinear"}}`` for every damping of ``config``.
+    """``{damping: {"problem", "linear", "nonlinear", "branch_index", "solver"}}`` for every damping of
+    ``config`` (``solver``: the FullModeSolver, for the LCO motions the time domain starts in).
 
     The problems also give the time domain its modes (branch start, perturbation shape) and its Rayleigh
     coefficients (Eqs. 14-15 on ``config.rayleigh_modes``), so both domains damp the same modes alike."""
@@ -21,12 +22,13 @@ def frequency_cases(model, rf, config, B: float, progress=None) -> dict:
                              rayleigh_modes=list(config.rayleigh_modes) if xi > 0 else None)
         solver = FullModeSolver(prob, rf)
         j = prob.resolve_mode(config.branch)
-        # from half the lowest speed in steps no larger than the study's (and 2 m/s): coarse steps let the
-        # branch jump to a neighbouring cable mode (paper_1650m: 4.7 m/s steps gave 28.0 m/s at 0.188 Hz on
-        # a neighbour instead of T-S-1's 27.0 m/s at 0.184 Hz)
-        step = min(2.0, float(np.min(np.diff(config.speeds)))) if len(config.speeds) > 1 else 2.0
-        lin_speeds = np.unique(np.concatenate([np.arange(0.5 * config.speeds[0], config.speeds[0], step),
-                                               config.speeds]))
+        # from half the lowest speed to the highest in steps no larger than the study's (and 2 m/s): coarse
+        # steps let the branch jump to a neighbouring cable mode (paper_1650m: 4.7 m/s steps gave 28.0 m/s at
+        # 0.188 Hz on a neighbour instead of T-S-1's 27.0 m/s at 0.184 Hz; speeds 26, 40 gave an "LCO" of
+        # 7.85 deg at 0.188 Hz at 40 m/s instead of T-S-1's 10.15 deg at 0.180 Hz)
+        sp = config.speeds_at(xi)
+        step = min(2.0, float(np.min(np.diff(sp)))) if len(sp) > 1 else 2.0
+        lin_speeds = np.unique(np.concatenate([np.arange(0.5 * sp[0], sp[-1], step), sp]))
         # the named branch and the other torsion-dominated deck modes within +-20 % in frequency: where the
         # deck's torsion is shared with cable modes (small_suspension), another branch may reach zero damping
         # first (tracking every neighbour of paper_1650m's dense cable spectrum would cost ~10x)
@@ -36,7 +38,7 @@ def frequency_cases(model, rf, config, B: float, progress=None) -> dict:
         # the scan starts below the study's speeds: the branch is picked at the first speed as the eigenvalue
         # most like the structural mode, which is safest at low speed (fullmode.start_branch)
         nl = nonlinear_scan(solver, lin_speeds, amps, j, progress=False)
-        out[xi] = {"problem": prob, "linear": lin, "nonlinear": nl, "branch_index": j}
+        out[xi] = {"problem": prob, "linear": lin, "nonlinear": nl, "branch_index": j, "solver": solver}
         if progress is not None:
             progress(f"frequency domain xi = {xi:g}")
     return out

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_flutter.aero.timedomain import TimeDomainRF
-from taichi_flutter.analysis.amplitude import stable_amplitude
+from taichi_flutter.analysis.amplitude import lco_extrapolation, stable_amplitude
 from taichi_flutter.analysis.harmonics import harmonic_components
 from taichi_flutter.analysis.spectra import fundamental_frequency, stft_amplitude
 from taichi_flutter.analysis.work import component_work, derivative
@@ -52,6 +52,14 @@ def analyse_run(run, config, rf) -> dict:
                       "window_s": [float(sa.window[0]), float(sa.window[1])], "n_cycles": n_cyc,
                       "oscillating": bool(grown)})
         if grown:
+            env = sa.envelope
+            try:  # the LCO the run is heading for: its cycle envelope fitted by A_inf + b exp(-t/tau)
+                ex = lco_extrapolation(env.t_center, env.amplitude)
+                entry.update({"alpha_amplitude_inf_deg": float(np.rad2deg(ex.amplitude)),
+                              "attraction_time_s": ex.tau, "extrapolation_covered": ex.covered,
+                              "extrapolation_residual_deg": float(np.rad2deg(ex.residual))})
+            except ValueError:
+                pass
             win = (float(sa.window[0]), float(sa.window[1]))
             for name, x in (("alpha", alpha), ("h", h)):
                 hc = harmonic_components(x, fs_mid, f0, ORDERS, window=win)

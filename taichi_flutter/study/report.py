@@ -70,23 +70,31 @@ def write_report(path, summary: dict, figures: list) -> None:
     lines = [f"# Post-flutter study: {cfg['model']}", "",
              f"Aerodynamics: `{cfg['aero']}`; speeds {cfg['speeds']} m/s; structural damping "
              f"{[100 * d for d in cfg['dampings']]} %; geometries {cfg['geometries']}; {cfg['duration_s']:g} s "
-             f"per case from a {cfg['perturbation_deg']:g} deg perturbation in {cfg['branch']}.", "",
+             f"per case, " + (f"started in the frequency-domain LCO's flutter-branch motion (x {cfg.get('start_factor', 1):g}) "
+                              f"where there is one, else " if cfg.get("start", "perturbation") == "lco" else "")
+             + f"from a {cfg['perturbation_deg']:g} deg perturbation in {cfg['branch']}.", "",
              "## Frequency domain (cases 1-2)", "", "| xi (%) | critical speed (m/s) | frequency (Hz) |",
              "|---|---|---|"]
     for xi, v in summary["frequency_domain"].items():
         lines.append(f"| {100 * float(xi):g} | {_fmt(v['critical_speed'], '{:.2f}')} | "
                      f"{_fmt(v['critical_frequency'], '{:.4f}')} |")
     lines += ["", "## Time domain (cases 3-6): mid-span stable stage", "",
-              "| geometry | xi (%) | U (m/s) | alpha amp (deg) | h amp (m) | h mean (m) | f0 (Hz) | settled |",
-              "|---|---|---|---|---|---|---|---|"]
+              "alpha amp: mean of the last cycles' amplitudes; A_inf: the LCO their envelope is heading for "
+              "(fit A_inf + b exp(-t/tau), analysis.amplitude.lco_extrapolation), tau its attraction time.", "",
+              "| geometry | xi (%) | U (m/s) | alpha amp (deg) | A_inf (deg) | tau (s) | drift (%/cycle) | h amp (m) "
+              "| h mean (m) | f0 (Hz) | settled |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for geom, cases in summary["time_domain"].items():
         for c in cases:
             if c.get("unstable"):
-                lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | unstable | | | | |")
+                lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | unstable | | | | | | | |")
                 continue
-            lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | {_fmt(c.get('alpha_amplitude_deg'))} "
-                         f"| {_fmt(c.get('h_amplitude_m'))} | {_fmt(c.get('h_mean_m'))} | "
-                         f"{_fmt(c.get('frequency'), '{:.4f}')} | {c.get('settled')} |")
+            drift = c.get("drift_per_cycle")
+            lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | "
+                         f"{_fmt(c.get('alpha_amplitude_deg'), '{:.4g}')} | {_fmt(c.get('alpha_amplitude_inf_deg'), '{:.4g}')} "
+                         f"| {_fmt(c.get('attraction_time_s'), '{:.0f}')} | "
+                         f"{_fmt(None if drift is None else 100 * drift, '{:+.3f}')} | {_fmt(c.get('h_amplitude_m'))} | "
+                         f"{_fmt(c.get('h_mean_m'))} | {_fmt(c.get('frequency'), '{:.4f}')} | {c.get('settled')} |")
     lines += ["", "## What the numbers say", ""] + [f"- {s}" for s in claims(summary)]
     if summary.get("warnings"):
         lines += ["", "## Warnings", ""] + [f"- {w}" for w in summary["warnings"]]

@@ -65,7 +65,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.study import figures as fg
     from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run, spectrogram
-    from taichi_flutter.study.time_cases import _auto_dt, merge_runs, time_case
+    from taichi_flutter.study.time_cases import _auto_dt, _lco_at, batch_path, load_time_run, merge_runs, time_case
 
     log = log or (lambda s: print(s, file=sys.stderr))
     t_start = time.perf_counter()
@@ -87,20 +87,26 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         dts[xi] = _auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc)
     dt0, dt1 = dts[min(dts)], dts[max(dts)]
     est_td = config.estimated_seconds(model.n_nodes, dt0, dt1)
-    log(f"time domain: {len(config.geometries)} geometries x {len(config.dampings)} damping batches of "
-        f"{len(config.speeds)} cases x {config.duration:g} s (dt ~ " + ", ".join(f"{dts[x]:.3g} s at xi = {x:g}"
-                                                                             for x in config.dampings)
+    sizes = "/".join(str(len(config.speeds_at(x))) for x in config.dampings)
+    log(f"time domain: {len(config.geometries)} geometries x {len(config.dampings)} damping batches of {sizes} "
+        f"cases x {config.duration:g} s (dt ~ " + ", ".join(f"{dts[x]:.3g} s at xi = {x:g}" for x in config.dampings)
         + f"); expected ~{est_td / 60:.0f} min on 2 cores")
     bar = StudyProgress(est_td, enabled=progress)
     runs, analyses = {}, {}
-    per_step = len(config.speeds) * model.n_nodes / 3.0e7
     for geom in config.geometries:
         batches = []
         for xi in config.dampings:
-            bar.advance(90.0, f"{geom} xi={xi:g}: compiling")
-            batch = time_case(model, rf, config, geom, fd, xi,
-                              progress=lambda k, text: bar.advance(k * per_step, text), log=None)
-            _write_run(out / f"results_{geom}_xi{xi:g}.h5", batch, config, model)
+            path = batch_path(out, geom, xi)
+            batch = load_time_run(path, model, config, geom, xi) if config.reuse else None
+            if batch is not None:
+                log(f"{geom} xi = {xi:g}: reused {path} (same model, aerodynamics and settings)")
+                bar.advance(config.batch_seconds(model.n_nodes, dts[xi], xi), f"{geom} xi={xi:g}: reused")
+            else:
+                bar.advance(90.0, f"{geom} xi={xi:g}: compiling")
+                per_step = len(config.speeds_at(xi)) * model.n_nodes / 3.0e7
+                batch = time_case(model, rf, config, geom, fd, xi,
+                                  progress=lambda k, text, ps=per_step: bar.advance(k * ps, text), log=None)
+                _write_run(path, batch, config, model)
             batches.append(batch)
         runs[geom] = merge_runs(batches)
         analyses[geom] = analyse_run(runs[geom], config, rf)
@@ -133,9 +139,9 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     fg.time_histories(out, runs, case, written)
     x = fd[config.dampings[0]]["problem"].deck.x
     fd_span = None
-    for lc in fd[config.dampings[0]]["nonlinear"].lco:
-        if lc["stable"] and abs(lc["speed"] - first.speeds[case]) < 1e-9 and "alpha_deg" in lc["span"]:
-            fd_span = (np.asarray(lc["span"]["x"]), np.asarray(lc["span"]["alpha_deg"]))
+    lc = _lco_at(fd[config.dampings[0]], float(first.speeds[case]))
+    if lc is not None and "alpha_deg" in lc["span"]:
+        fd_span = (np.asarray(lc["span"]["x"]), np.asarray(lc["span"]["alpha_deg"]))
     fg.span_shapes(out, runs, analyses, case, x, fd_span, written)
     specs, harm = {}, {}
     for geom, run in runs.items():
@@ -172,13 +178,15 @@ def _write_run(path: Path, run, config, model) -> None:
              "geometry": run.geometry, "dt": float(run.dt), "duration": float(run.t_mid[-1]), "n_cases": C,
              "rf_path": str(Path(config.aero_path).resolve()), "rf_sha256": file_sha256(config.aero_path),
              "air_density": config.rho, "run_wall_s": float(run.wall_s), "case_steps_per_s": float(run.throughput),
-             "damping_modes": ",".join(config.rayleigh_modes)}
+             "damping_modes": ",".join(config.rayleigh_modes), "start_factor": float(config.start_factor),
+             "memory_report": str(run.memory), "self_excited_warnings_json": json.dumps(list(run.extrapolation))}
     cases = {"wind_speed": np.asarray(run.speeds, float), "damping_ratio": np.asarray(run.dampings, float),
              "rayleigh_alpha": np.asarray(run.rayleigh[0], float), "rayleigh_beta": np.asarray(run.rayleigh[1], float),
              "perturb_mode": np.array([config.branch] * C, dtype=object),
-             "perturb_amplitude": np.full(C, np.deg2rad(config.perturbation_deg))}
+             "start": np.array(run.start_kind, dtype=object),
+             "start_amplitude": np.asarray(run.start_amplitude, float)}
     units = {"wind_speed": "m/s", "damping_ratio": "1", "rayleigh_alpha": "1/s", "rayleigh_beta": "s",
-             "perturb_amplitude": "rad"}
+             "start_amplitude": "rad"}
     ins = run.instabilities
     instab = {k: [i[k] for i in ins] for k in ("case", "step", "time", "node_id", "node_index")}
     plugin = {"name": "SelfExcitedForces", "report": run.plugin_report,

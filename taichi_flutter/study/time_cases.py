@@ -1,6 +1,7 @@
 """Time-domain cases of a study (paper Table 7 cases 3-6): one batched explicit run per geometry mode with
 every wind speed and every structural damping as a case, self-excited forces with a live amplitude
-tracker, started from a small perturbation in the flutter branch's structural mode."""
+tracker, started in the frequency-domain LCO's flutter-branch motion where there is a stable LCO (or from
+a small perturbation in the branch's structural mode: ``StudyConfig.start``)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from taichi_flutter import conventions as cv
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
+from taichi_flutter.time.flutter_start import BranchMotion, explicit_start
 from taichi_flutter.time.self_excited import SelfExcitedForces
 
 #: recorded DOFs (vertical, lateral, torsion): the aerodynamic kinematics (conventions.AERO_KINEMATICS)
@@ -46,6 +48,8 @@ class TimeRun:
     memory: str
     recorders: list  # the solver's Recorders (raw DOFs), for the results file
     rayleigh: tuple  # (alpha (C,), beta (C,))
+    start_kind: list  # (C,) "lco" (frequency-domain LCO motion) or "perturbation"
+    start_amplitude: np.ndarray  # (C,) initial torsion (rad) at x_max (lco) or largest over the deck
 
 
 def _to_aero(data: np.ndarray) -> np.ndarray:
@@ -85,7 +89,7 @@ def time_case(model, rf, config, geometry: str, fd_cases: dict, damping: float, 
     One batch per damping ratio: the Rayleigh beta term shrinks the explicit step ~5x (paper_1650m: 0.98 ->
     0.19 ms), so the undamped cases run with their own, larger step. Both batches sample on the same
     grid (dt = the sampling interval / a whole number of steps, just below dt='auto')."""
-    speeds = np.asarray(config.speeds, dtype=float)
+    speeds = np.asarray(config.speeds_at(damping), dtype=float)
     dampings = np.full(len(speeds), float(damping))
     r = fd_cases[damping]["problem"].rayleigh
     alpha, beta = np.full(len(speeds), r["alpha"]), np.full(len(speeds), r["beta"])
@@ -113,6 +117,14 @@ def time_case(model, rf, config, geometry: str, fd_cases: dict, damping: float, 
         log(memory)
     state = solver.initial_state(mode=j, amplitude=np.deg2rad(config.perturbation_deg), mode_dof="rx",
                                  modes=prob.modes)
+    motions = lco_motions(fd_cases[damping], speeds, config.start_factor) if config.start == "lco" else [None] * len(speeds)
+    state = explicit_start(solver, pl, motions, base=state)
+    start_kind = ["perturbation" if m is None else "lco" for m in motions]
+    start_amp = np.array([np.deg2rad(config.perturbation_deg) if m is None else
+                          config.start_factor * np.deg2rad(_lco_at(fd_cases[damping], U)["amplitude_deg"])
+                          for m, U in zip(motions, speeds)])
+    if log:
+        log(f"{geometry} xi = {damping:g}: " + ", ".join(f"{U:g} m/s from {k}" for U, k in zip(speeds, start_kind)))
     solver.set_state(state)
     chunk = max(rec_deck.every, (max(1, n_steps // 50) // rec_deck.every) * rec_deck.every)
     t0 = time.perf_counter()
@@ -131,9 +143,32 @@ def time_case(model, rf, config, geometry: str, fd_cases: dict, damping: float, 
     run = TimeRun(geometry, speeds, dampings, rec_mid.t, _to_aero(rec_mid.data), rec_deck.t, _to_aero(deck),
                   np.asarray(deck_nodes), mid, dt, insts, pl.tracked_amplitude(), pl.report(),
                   pl.extrapolation_warnings(), wall, n_steps * len(speeds) / max(wall, 1e-12), memory,
-                  [rec_mid, rec_deck], (alpha, beta))
+                  [rec_mid, rec_deck], (alpha, beta), start_kind, start_amp)
     solver.close()
     return run
+
+
+def _lco_at(fd_case: dict, speed: float):
+    """The stable frequency-domain LCO at ``speed`` (dict of fullmode.NonlinearResult.lco) or None."""
+    for lc in fd_case["nonlinear"].lco:
+        if lc["stable"] and abs(lc["speed"] - speed) < 1e-9:
+            return lc
+    return None
+
+
+def lco_motions(fd_case: dict, speeds, factor: float = 1.0) -> list:
+    """(C,) BranchMotion per speed: the stable frequency-domain LCO's flutter-branch motion at ``factor`` x
+    its amplitude at x_max, or None where the frequency domain has no stable LCO at that speed."""
+    nl, fs = fd_case["nonlinear"], fd_case["solver"]
+    node = int(fd_case["problem"].deck.nodes[nl.x_max["index"]])
+    out = []
+    for U in speeds:
+        k = next((i for i, lc in enumerate(nl.lco) if lc["stable"] and abs(lc["speed"] - U) < 1e-9), None)
+        if k is None or k >= len(nl.lco_points) or nl.lco_points[k] is None:
+            out.append(None)
+            continue
+        out.append(BranchMotion.from_point(fs, nl.lco_points[k], node, factor * np.deg2rad(nl.lco[k]["amplitude_deg"])))
+    return out
 
 
 def merge_runs(runs: list) -> TimeRun:
@@ -162,4 +197,67 @@ def merge_runs(runs: list) -> TimeRun:
                    min(r.dt for r in runs), insts, cat("tracked_amplitude"), rep,
                    sum((r.extrapolation for r in runs), []), wall, steps / max(wall, 1e-12),
                    "; ".join(r.memory for r in runs), sum((r.recorders for r in runs), []),
-                   (np.concatenate([r.rayleigh[0] for r in runs]), np.concatenate([r.rayleigh[1] for r in runs])))
+                   (np.concatenate([r.rayleigh[0] for r in runs]), np.concatenate([r.rayleigh[1] for r in runs])),
+                   sum((list(r.start_kind) for r in runs), []), cat("start_amplitude"))
+
+
+def batch_path(outdir, geometry: str, damping: float):
+    """OUTDIR/results_<geometry>_xi<damping>.h5: the results file of one batch."""
+    from pathlib import Path
+
+    return Path(outdir) / f"results_{geometry}_xi{damping:g}.h5"
+
+
+def load_time_run(path, model, config, geometry: str, damping: float) -> TimeRun | None:
+    """The batch stored in results file ``path`` (written by the study) as a :class:`TimeRun`, or None when
+    the file is missing or was run with other settings (model or aerodynamics content, geometry, speeds,
+    damping, duration, start): a study re-analyses finished batches without running them again."""
+    from pathlib import Path
+
+    from taichi_flutter.time.results import file_sha256, read_results
+
+    if not Path(path).is_file():
+        return None
+    res = read_results(path)
+    a, cs = res.attrs, res.cases
+    speeds = np.asarray(config.speeds_at(damping), dtype=float)
+    same = (a.get("model_sha256") == file_sha256(config.model_path) and a.get("rf_sha256") == file_sha256(config.aero_path)
+            and a.get("geometry") == geometry and a.get("complete") and "start" in cs
+            and len(cs["wind_speed"]) == len(speeds) and np.allclose(cs["wind_speed"], speeds)
+            and np.allclose(cs["damping_ratio"], damping)
+            and abs(float(a.get("duration", -1)) - config.duration) <= float(a["dt"]) * 1e3
+            and all(str(k) in ("lco", "perturbation") for k in cs["start"])
+            and (config.start == "lco" or all(str(k) == "perturbation" for k in cs["start"]))
+            and a.get("start_factor", 1.0) == config.start_factor)
+    if not same:
+        return None
+    mid_rec, deck_rec = res.recorders["mid_span"], res.recorders["deck"]
+    C = len(speeds)
+    deck_nodes = np.asarray(deck_rec.node_index[::len(RECORDED_DOFS)], dtype=np.int64)
+    mid = int(mid_rec.node_index[0])
+    for rec in (mid_rec, deck_rec):
+        if [str(d) for d in rec.dof[:len(RECORDED_DOFS)]] != list(RECORDED_DOFS):
+            return None
+    deck = deck_rec.data.reshape(C, len(deck_rec.t), len(deck_nodes), len(RECORDED_DOFS))
+    ins = res.instabilities
+    insts = [{"case": int(c), "step": int(st), "time": float(t), "node_id": int(n), "node_index": int(ni),
+              "speed": float(speeds[int(c)]), "damping": float(damping)}
+             for c, st, t, n, ni in zip(*(ins.get(k, []) for k in ("case", "step", "time", "node_id", "node_index")))]
+    plugin = res.plugins[0] if res.plugins else {"report": {}, "tracked_amplitude": np.full((C, len(deck_nodes)), np.nan)}
+    report = plugin["report"]
+    warnings = a.get("self_excited_warnings_json")
+    if warnings is not None:
+        import json
+
+        warnings = json.loads(warnings)
+    else:  # files without the stored lines: one per case from the report's counts
+        hi = report.get("amplitude_levels", [0.0, 0.0])[1]
+        warnings = [f"case {c} (U = {e['speed']:g} m/s): amplitude above the top RF level {np.rad2deg(hi):.4g} deg for "
+                    f"{e['steps_above_range_max']} steps at a deck node: the top level was held (FD table extrapolated)"
+                    for c, e in enumerate(report.get("cases", [])) if e.get("steps_above_range_max")]
+    return TimeRun(geometry, speeds, np.full(C, float(damping)), mid_rec.t, _to_aero(mid_rec.data[:, :, :3]),
+                   deck_rec.t, _to_aero(deck), deck_nodes, mid, float(a["dt"]), insts,
+                   np.asarray(plugin["tracked_amplitude"]), report, warnings, float(a.get("run_wall_s", 0.0)),
+                   float(a.get("case_steps_per_s", 0.0)), str(a.get("memory_report", "")), [mid_rec, deck_rec],
+                   (np.asarray(cs["rayleigh_alpha"], float), np.asarray(cs["rayleigh_beta"], float)),
+                   [str(k) for k in cs["start"]], np.asarray(cs["start_amplitude"], float))

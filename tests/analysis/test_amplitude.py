@@ -9,7 +9,7 @@ a two-harmonic waveform by dense evaluation (10^6 points per period).
 import numpy as np
 import pytest
 
-from taichi_flutter.analysis.amplitude import cycle_envelope, stable_amplitude, upcrossing_times
+from taichi_flutter.analysis.amplitude import cycle_envelope, lco_extrapolation, stable_amplitude, upcrossing_times
 
 FS = 20.0
 F0 = 0.2317
@@ -122,3 +122,28 @@ def test_input_checks():
         stable_amplitude(np.sin(2 * np.pi * F0 * t), FS, F0)
     with pytest.raises(ValueError, match="positive"):
         cycle_envelope(np.sin(t), FS, -1.0)
+
+
+@pytest.mark.parametrize("start", [0.9, 1.12])
+def test_lco_extrapolation_of_an_unsettled_record(start):
+    """A Stuart-Landau envelope started at 0.9 / 1.12 A_inf and cut at 70 s (2.8 attraction times
+    tau = 1/(2 s) = 25 s; the last cycle still more than 0.5 % from A_inf): the extrapolated A_inf is within
+    0.2 % of A_inf (the accuracy of the cycle amplitudes themselves while the envelope moves within a cycle,
+    test above; measured +0.13 % / +0.11 %), tau within 20 % (measured 27.6 / 22.7 s: Landau's approach is
+    exponential only near A_inf), and likewise with tau given."""
+    a0 = start * A_INF
+
+    def landau0(t):
+        return A_INF / np.sqrt(1 + (A_INF**2 / a0**2 - 1) * np.exp(-2 * S * t))
+
+    t = np.arange(0, 70, 1 / FS)
+    env = cycle_envelope(landau0(t) * np.sin(2 * np.pi * F0 * t + 0.3), FS, F0)
+    last = env.amplitude[np.isfinite(env.amplitude)][-1]
+    assert abs(last / A_INF - 1) > 5e-3
+    free = lco_extrapolation(env.t_center, env.amplitude)
+    assert free.tau_fitted and free.amplitude == pytest.approx(A_INF, rel=2e-3)
+    assert free.tau == pytest.approx(1 / (2 * S), rel=0.2) and free.covered > 1.0
+    given = lco_extrapolation(env.t_center, env.amplitude, tau=1 / (2 * S))
+    assert not given.tau_fitted and given.amplitude == pytest.approx(A_INF, rel=2e-3)
+    with pytest.raises(ValueError, match="at least 4"):
+        lco_extrapolation(env.t_center[:5], env.amplitude[:5])

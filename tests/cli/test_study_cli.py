@@ -46,6 +46,22 @@ def test_quick_study_writes_every_file(tmp_path):
     assert res.recorders["deck"].data.shape[2] == 3 * len(res.plugins[0]["deck_node_id"])
     report = (out / "report.md").read_text()
     assert "## Frequency domain" in report and "## Time domain" in report and "## What the numbers say" in report
+    # --start lco (default): a speed starts in the frequency-domain LCO exactly where that has a stable LCO,
+    # at its amplitude at x_max (torsion there at t = 0, zero phase)
+    lcos = {lc["speed"]: lc["amplitude_deg"] for lc in s["frequency_domain"]["0.003"]["lco"] if lc["stable"]}
+    kinds = [str(k) for k in res.cases["start"]]
+    assert kinds == ["lco" if U in lcos else "perturbation" for U in (85.0, 95.0, 105.0)]
+    deck = res.recorders["deck"]
+    for c, U in enumerate((85.0, 95.0, 105.0)):
+        if U in lcos:
+            assert np.rad2deg(res.cases["start_amplitude"][c]) == pytest.approx(lcos[U], rel=1e-12)
+            assert np.rad2deg(np.abs(deck.data[c, 0, 2::3]).max()) >= lcos[U] * (1 - 1e-6)
+    # --reuse: the batches come from the results files (no run): the same numbers
+    rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "85:105:5", "--modes", "50", "--quick",
+               "--duration", "30", "--dampings", "0.003", "--no-progress", "--reuse", "-o", str(out)])
+    assert rc == 0
+    again = json.loads((out / "summary.json").read_text())
+    assert again["time_domain"] == s["time_domain"]
 
 
 def test_study_bad_input_exits_2(tmp_path, capsys):
@@ -53,3 +69,7 @@ def test_study_bad_input_exits_2(tmp_path, capsys):
     assert rc == 2 and "--speeds" in capsys.readouterr().err
     rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--dampings", "zero", "-o", str(tmp_path)])
     assert rc == 2 and "--dampings 'zero'" in capsys.readouterr().err
+    rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--start", "lco:x", "-o", str(tmp_path)])
+    assert rc == 2 and "--start 'lco:x'" in capsys.readouterr().err
+    rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--start", "random", "-o", str(tmp_path)])
+    assert rc == 2 and "start 'random'" in capsys.readouterr().err

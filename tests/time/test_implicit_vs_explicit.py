@@ -19,6 +19,7 @@ import pytest
 
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.system import StructuralSystem
+from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ROOT / "models/small_suspension/model.toml"
@@ -151,30 +152,22 @@ def _lco_setup(rf, factor=1.45):
     p = track_branch(fs, j, np.array([10.0, U]), np.deg2rad(np.asarray(lco["span"]["alpha_deg"]))).points[-1]
     assert p is not None and p.converged and abs(p.damping) < 1e-4  # the branch at the LCO: neutral
     node = int(prob.deck.nodes[nl.x_max["index"]])
-    x6 = prob.system.dofs.expand(p.x.real) + 1j * prob.system.dofs.expand(p.x.imag)
-    scale = A_lco / x6[node, 3]  # torsion A_lco at x_max (mid-span), at rest there at t = 0
+    motion = BranchMotion.from_point(fs, p, node, A_lco)  # torsion A_lco at x_max (mid-span), at rest there at t = 0
     tau = 1.0 / (p.lam.imag * A_lco * slope)  # attraction time of the LCO, 1 / (omega A dxi/dA)
     return dict(deck=deck, prob=prob, fs=fs, U=U, Uc=Uc, A_lco=A_lco, f_lco=lco["frequency"], p=p, node=node,
-                x=p.x * scale, x6=x6 * scale, motion=fs.deck_motion(p.x) * scale, tau=tau)
+                motion=motion, tau=tau)
 
 
 def _explicit_lco(s, rf, duration):
-    from taichi_flutter.time.explicit import ExplicitSolver, ExplicitState, Recorder
+    from taichi_flutter.time.explicit import ExplicitSolver, Recorder
     from taichi_flutter.time.self_excited import SelfExcitedForces
 
-    deck, p, x6 = s["deck"], s["p"], s["x6"]
-    pl = SelfExcitedForces(deck, rf, [s["U"]])
+    pl = SelfExcitedForces(s["deck"], rf, [s["U"]])
     rec = Recorder([s["node"]], ("rx",), every=8)
     ex = ExplicitSolver(s["prob"].system, 1, "linear", plugins=[pl], recorders=[rec])
-    u = (ex.initial.u + x6.real[:, :3])[None]
-    R = (rotations.np_exp_so3(x6.real[:, 3:]) @ ex.initial.R)[None]
-    pl.set_mode_lag_states(np.array([p.lam]), s["motion"][None])
-    st = pl.get_state()
-    st["tracker"][:, :, 4] = np.abs(s["motion"][:, 2])[None]
-    pl.set_state(st)
+    state = explicit_start(ex, pl, [s["motion"]])
     dt = ex.resolve_dt("auto")
-    ex.run(int(duration / dt), dt, state=ExplicitState(u, R, (p.lam * x6).real[None, :, :3],
-                                                          (p.lam * x6).real[None, :, 3:]))
+    ex.run(int(duration / dt), dt, state=state)
     assert not ex.instabilities()
     return rec.t, rec.data[0][:, 0], dt
 
@@ -184,10 +177,8 @@ def _implicit_lco(s, rf, h, duration):
     from taichi_flutter.time.self_excited_implicit import ImplicitSelfExcited
 
     hook = ImplicitSelfExcited(s["deck"], rf, s["U"])
-    hook.set_lag_states(hook.config.td.steady_lag_states(s["p"].lam, s["motion"], s["U"], decks.B))
-    hook.set_tracker_amplitude(np.abs(s["motion"][:, 2]))
     solver = ImplicitSolver(s["prob"].system, h, newmark(), geometry="linear", external=hook)
-    ds = solver.initial(displacement=s["x"].real, velocity=(s["p"].lam * s["x"]).real)
+    ds = implicit_start(solver, hook, s["motion"])
     n = int(round(duration / h))
     res = solver.run(ds, n, Recorder([s["node"]]))
     # the hook's tangent changes only when a tracker amplitude does: the solver reuses the LU in between

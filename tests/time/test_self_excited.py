@@ -12,9 +12,9 @@ import pytest
 from scipy.optimize import least_squares
 
 from taichi_flutter.aero.rational_function import load_rf_toml
-from taichi_flutter.fem import rotations
 from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, linear_flutter, nonlinear_scan, track_branch
-from taichi_flutter.time.explicit import ExplicitSolver, ExplicitState, Recorder
+from taichi_flutter.time.explicit import ExplicitSolver, Recorder
+from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
 from taichi_flutter.time.self_excited import SelfExcitedForces
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,7 +74,7 @@ def test_frozen_amplitude_growth_rate_matches_full_mode(deck, rf):
     rec = Recorder([mid], ("rx",), every=10)
     solver = ExplicitSolver(deck, len(speeds), "linear", plugins=[pl], recorders=[rec])
     # 1 mrad of torsion at mid-span (linear geometry: any scale)
-    state = _start_in_branch(solver, pl, prob, fs, j, points, mid, [1e-3] * len(speeds))
+    state = _start_in_branch(solver, pl, fs, points, mid, [1e-3] * len(speeds))
     period = 2 * np.pi / points[0].lam.imag
     n = int(6 * period / solver.resolve_dt("auto"))
     solver.run(n, "auto", state=state)
@@ -143,28 +143,11 @@ def test_plugin_state_round_trip_and_bad_input(deck, rf):
         np.testing.assert_array_equal(again[key], saved[key])
 
 
-def _start_in_branch(solver, pl, prob, fs, j, points, node, amplitudes):
-    """Initial state of each case in the flutter-branch mode ``points[c]`` scaled to ``amplitudes[c]`` of
-    torsion at ``node``, with the steady lag states and the tracker at the mode's node amplitudes."""
-    C, N = solver.n_cases, solver.model.n_nodes
-    u = np.repeat(solver.initial.u[None], C, 0)
-    R = np.repeat(solver.initial.R[None], C, 0)
-    v, w = np.zeros((C, N, 3)), np.zeros((C, N, 3))
-    lams, motions = [], []
-    for c, p in enumerate(points):
-        x6 = prob.system.dofs.expand(p.x.real) + 1j * prob.system.dofs.expand(p.x.imag)
-        scale = amplitudes[c] / x6[node, 3]
-        x6 *= scale
-        u[c] += x6.real[:, :3]
-        R[c] = rotations.np_exp_so3(x6.real[:, 3:]) @ solver.initial.R
-        v[c], w[c] = (p.lam * x6).real[:, :3], (p.lam * x6).real[:, 3:]
-        lams.append(p.lam)
-        motions.append(fs.deck_motion(p.x) * scale)
-    pl.set_mode_lag_states(np.array(lams), np.array(motions))
-    st = pl.get_state()
-    st["tracker"][:, :, 4] = np.abs(np.array(motions)[:, :, 2])
-    pl.set_state(st)
-    return ExplicitState(u, R, v, w)
+def _start_in_branch(solver, pl, fs, points, node, amplitudes):
+    """Each case in the flutter-branch mode ``points[c]`` scaled to ``amplitudes[c]`` of torsion at ``node``
+    (time.flutter_start: steady lag states, tracker at the mode's node amplitudes)."""
+    motions = [BranchMotion.from_point(fs, p, node, a) for p, a in zip(points, amplitudes)]
+    return explicit_start(solver, pl, motions)
 
 
 def test_linear_geometry_lco_matches_frequency_domain(deck, rf):
@@ -192,7 +175,7 @@ def test_linear_geometry_lco_matches_frequency_domain(deck, rf):
     pl = SelfExcitedForces(deck, rf, speeds)
     rec = Recorder([node], ("rx",), every=20)
     solver = ExplicitSolver(deck, len(speeds), "linear", plugins=[pl], recorders=[rec])
-    state = _start_in_branch(solver, pl, prob, fs, j, points, node, start)
+    state = _start_in_branch(solver, pl, fs, points, node, start)
     period = 2 * np.pi / points[0].lam.imag
     solver.run(int(14 * period / solver.resolve_dt("auto")), "auto", state=state)
     t = rec.t
@@ -238,15 +221,13 @@ def test_implicit_hook_growth_rate_matches_full_mode_and_converges_in_dt(deck, r
     p = track_branch(fs, j, np.array([10.0, U]), A).points[-1]
     nodes = prob.deck.nodes
     mid = nodes[len(nodes) // 2]
-    x6 = prob.system.dofs.expand(p.x.real) + 1j * prob.system.dofs.expand(p.x.imag)
-    scale = 1e-3 / x6[mid, 3]
+    motion = BranchMotion.from_point(fs, p, mid, 1e-3)
     period = 2 * np.pi / p.lam.imag
     errors = []
     for per in (25, 50, 200):
         hook = ImplicitSelfExcited(deck, rf, U, frozen_amplitude=A)
-        hook.set_lag_states(hook.config.td.steady_lag_states(p.lam, fs.deck_motion(p.x) * scale, U, decks.B))
         solver = ImplicitSolver(prob.system, period / per, newmark(), geometry="linear", external=hook)
-        ds = solver.initial(displacement=(p.x * scale).real, velocity=(p.lam * p.x * scale).real)
+        ds = implicit_start(solver, hook, motion)
         res = solver.run(ds, 6 * per, ImplicitRecorder([mid]))
         lam, resid = _fit_exponential(np.asarray(res.t), res.displacement[:, 0, 3], p.lam)
         xi = -lam.real / abs(lam)
