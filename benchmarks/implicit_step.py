@@ -198,23 +198,8 @@ def time_opensees(model, masses, dead, v0, dt, n_steps, rayleigh, record, blocks
     t_static = time.perf_counter() - t0
     ops.loadConst("-time", 0.0)
     ops.wipeAnalysis()
-    fixed = model.fixed.copy()
-    fixed[om.auto_fixed, 3:] = True
-    slave = np.zeros(model.n_nodes, dtype=bool)
-    slave[model.rigid_links.slave] = True
-    for i in np.flatnonzero((v0 != 0).any(axis=1)):
-        for d in np.flatnonzero(v0[i] != 0):
-            if not fixed[i, d] and not slave[i]:
-                ops.setNodeVel(om.node_tag(i), int(d) + 1, float(v0[i, d]), "-commit")
-    if rayleigh is not None:
-        ops.rayleigh(float(rayleigh[0]), float(rayleigh[1]), 0.0, 0.0)
-    ops.constraints("Transformation")
-    ops.numberer("RCM")
-    ops.system("UmfPack")
-    ops.test("NormDispIncr", 1e-8, 50, 0)
-    ops.algorithm("Newton")
-    ops.integrator("Newmark", 0.5, 0.25)
-    ops.analysis("Transient")
+    tos.set_initial_velocity(om, model, v0)
+    tos.define_newmark(tol=1e-8, rayleigh=rayleigh)
     for _ in range(2):
         if ops.analyze(1, float(dt)) != 0:
             raise RuntimeError("OpenSees transient step failed")

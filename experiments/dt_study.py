@@ -113,7 +113,7 @@ def numerical_damping(scheme, Omega: float) -> dict:
 def flutter_start(model_path, rf_path, speed, branch="T-S-1", n_modes=30, amplitudes_deg=None, ramp_from=24.0,
                   ramp_step=2.0):
     from taichi_flutter.aero.rational_function import load_rf_toml
-    from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, nonlinear_scan, track_branch
+    from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, nonlinear_scan
     from taichi_flutter.model.toml_io import load_model
 
     t0 = time.perf_counter()
@@ -133,25 +133,23 @@ def flutter_start(model_path, rf_path, speed, branch="T-S-1", n_modes=30, amplit
     if not lcos:
         raise SystemExit(f"no stable LCO of {branch} at {speed} m/s within {amplitudes_deg[0]:g}-"
                          f"{amplitudes_deg[-1]:g} deg (frequency domain): choose another --speed")
-    lc = lcos[0]
+    k = nl.lco.index(lcos[0])
+    lc, p = nl.lco[k], nl.lco_points[k]
     A_lco = np.deg2rad(lc["amplitude_deg"])
-    node_amp = np.deg2rad(np.asarray(lc["span"]["alpha_deg"], dtype=float))
     xi = nl.damping[:, -1]
     ok = np.isfinite(xi)
     slope = float(np.interp(A_lco, A[ok], np.gradient(xi[ok], A[ok])))  # per rad
-    p = track_branch(fs, j, speeds, node_amp).points[-1]
     if p is None or not p.converged:
-        raise SystemExit(f"{branch} at {speed} m/s: no branch point at the LCO amplitudes")
+        raise SystemExit(f"{branch} at {speed} m/s: no branch point at the LCO")
     i_max = int(nl.x_max["index"])
     node = int(prob.deck.nodes[i_max])
-    x6 = prob.system.dofs.expand(p.x.real) + 1j * prob.system.dofs.expand(p.x.imag)
     omega = float(p.lam.imag)
     return {
         "branch": branch, "mode": j + 1, "speed": float(speed), "lco_amplitude_deg": float(lc["amplitude_deg"]),
         "lco_frequency_hz": float(lc["frequency"]), "damping_slope_per_deg": slope * math.pi / 180.0,
         "attraction_time_s": float(1.0 / (omega * A_lco * slope)) if slope > 0 else float("inf"),
         "x_max": nl.x_max, "node": node, "lam": complex(p.lam), "x": np.asarray(p.x),
-        "x6_at_node_rx": complex(x6[node, 3]), "deck_motion": np.asarray(fs.deck_motion(p.x)),
+        "deck_motion": np.asarray(fs.deck_motion(p.x)),
         "branch_damping_at_lco": float(p.damping), "B": float(rf.B), "seconds": time.perf_counter() - t0,
         "scan": {"amplitudes_deg": list(map(float, amplitudes_deg)), "damping_ratio": xi.tolist()},
     }
@@ -210,18 +208,18 @@ def _run_case(cfg: dict, kind: str, dt_case) -> dict:
 
     backend.init("cpu")
     from taichi_flutter.aero.rational_function import load_rf_toml
-    from taichi_flutter.fem import rotations
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
     from taichi_flutter.time.implicit_pool import report
 
     model = load_model(cfg["model"])
     rf = load_rf_toml(cfg["rf"])
     system = StructuralSystem(model)
     st = cfg["start"]
-    scale = cfg["start_factor"] * np.deg2rad(st["lco_amplitude_deg"]) / st["x6_at_node_rx"]
-    x, lam, node, U = st["x"] * scale, st["lam"], st["node"], st["speed"]
-    motion = st["deck_motion"] * scale
+    node, U = st["node"], st["speed"]
+    motion = BranchMotion.from_vector(system.dofs, st["lam"], st["x"], st["deck_motion"], U, node,
+                                      cfg["start_factor"] * np.deg2rad(st["lco_amplitude_deg"]))
     duration = float(cfg["duration"])
     t0 = time.perf_counter()
     if kind == "implicit":
@@ -230,11 +228,9 @@ def _run_case(cfg: dict, kind: str, dt_case) -> dict:
 
         dt = float(dt_case)
         hook = ImplicitSelfExcited(model, rf, U)
-        hook.set_lag_states(hook.config.td.steady_lag_states(lam, motion, U, st["B"]))
-        hook.set_tracker_amplitude(np.abs(motion[:, 2]))
         solver = ImplicitSolver(system, dt, make_scheme(cfg["scheme"]), geometry=cfg["geometry"], dead_load="dead",
                                 external=hook)
-        ds = solver.initial(displacement=x.real, velocity=(lam * x).real)
+        ds = implicit_start(solver, hook, motion)
         n = int(math.ceil(duration / dt - 1e-9))
         every = max(1, n // 100)
 
@@ -253,7 +249,7 @@ def _run_case(cfg: dict, kind: str, dt_case) -> dict:
                 "factorizations": int(res.factorizations), "timing_s": {k: float(v) for k, v in res.timing.items()},
                 "steps_above_rf_range": int(above.max()), "steps_below_rf_range": int(below.max())}
 
-    from taichi_flutter.time.explicit import ExplicitSolver, ExplicitState, Recorder
+    from taichi_flutter.time.explicit import ExplicitSolver, Recorder
     from taichi_flutter.time.self_excited import SelfExcitedForces
 
     pl = SelfExcitedForces(model, rf, [U])
@@ -261,20 +257,11 @@ def _run_case(cfg: dict, kind: str, dt_case) -> dict:
     rec = Recorder([node], ("rx", "uz"), every=every)
     solver = ExplicitSolver(system, 1, cfg["geometry"], load_case="dead", plugins=[pl], recorders=[rec])
     dt = solver.resolve_dt(cfg.get("explicit_dt", "auto"))
-    x6 = system.dofs.expand(x.real) + 1j * system.dofs.expand(x.imag)
-    u = (solver.initial.u + x6.real[:, :3])[None]
-    R = (rotations.np_exp_so3(x6.real[:, 3:]) @ solver.initial.R)[None]
-    v = (lam * x6).real[None, :, :3]
-    w = (lam * x6).real[None, :, 3:]
-    pl.set_mode_lag_states(np.array([lam]), motion[None])
-    ps = pl.get_state()
-    ps["tracker"][:, :, 4] = np.abs(motion[:, 2])[None]
-    pl.set_state(ps)
+    state = explicit_start(solver, pl, [motion])
     n = int(math.ceil(duration / dt))
     piece = max(every, (n // 50) // every * every)
     t_build = time.perf_counter() - t0
     done = 0
-    state = ExplicitState(u, R, v, w)
     while done < n:
         k = min(piece, n - done)
         solver.run(k, dt, state=state)
@@ -506,7 +493,7 @@ def main(argv=None):
         run_wall = time.perf_counter() - t_all
         np.savez_compressed(out / "histories.npz", **{f"{r['kind']}_{r['dt']:.6g}_{k}": np.asarray(r[k])
                                                      for r in runs for k in ("t", "rx", "uz")})
-        fd = {k: v for k, v in st.items() if k not in ("x", "deck_motion", "lam", "x6_at_node_rx")}
+        fd = {k: v for k, v in st.items() if k not in ("x", "deck_motion", "lam")}
         fd["lambda"] = [st["lam"].real, st["lam"].imag]
 
         def rel(p):

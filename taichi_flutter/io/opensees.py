@@ -424,9 +424,7 @@ def explicit_transient(model: Model, dt: float, n_steps: int, *, record_nodes=No
         v0[fixed] = 0.0
         v0[slave] = 0.0
         if integrator == "ExplicitDifference":
-            for i in np.flatnonzero((v0 != 0).any(axis=1)):
-                for d in np.flatnonzero(v0[i] != 0):
-                    ops.setNodeVel(om.node_tag(i), int(d) + 1, float(v0[i, d]), "-commit")
+            set_initial_velocity(om, model, v0)
         else:
             impulse = _rigid_velocity_field(model, v0) * om.masses / dt
             # CentralDifference evaluates loads at the current time t_n: factor 1 at t = 0, 0 from t = dt
@@ -455,6 +453,40 @@ def explicit_transient(model: Model, dt: float, n_steps: int, *, record_nodes=No
             _fail(f"{integrator} step {k} (t = {k * dt:.6g} s) failed")
         u[k] = [ops.nodeDisp(tg) for tg in tags]
     return t, u
+
+
+def set_initial_velocity(om, model: Model, v0) -> None:
+    """Nodal velocities (N, 6) at t = 0 into the built peer model ``om`` (``setNodeVel``, committed), skipping
+    fixed DOFs (also the rotations :func:`build` fixes on truss-only nodes) and rigid-link slaves."""
+    ops = _ops()
+    v0 = np.asarray(v0, dtype=float)
+    fixed = model.fixed.copy()
+    fixed[om.auto_fixed, 3:] = True
+    slave = np.zeros(model.n_nodes, dtype=bool)
+    slave[model.rigid_links.slave] = True
+    for i in np.flatnonzero((v0 != 0).any(axis=1)):
+        if slave[i]:
+            continue
+        for d in np.flatnonzero((v0[i] != 0) & ~fixed[i]):
+            ops.setNodeVel(om.node_tag(int(i)), int(d) + 1, float(v0[i, d]), "-commit")
+
+
+def define_newmark(*, gamma: float = 0.5, beta: float = 0.25, tol: float = 1e-10, max_iter: int = 50,
+                   rayleigh=None, system: str = "UmfPack") -> None:
+    """An OpenSees transient analysis: Newmark (average acceleration by default) with full Newton-Raphson,
+    ``NormDispIncr`` test at ``tol`` (m, rad), Rayleigh ``(alpha_M, beta_K)`` (beta on the current
+    tangent) or None; the caller steps it with ``ops.analyze(1, dt)`` (the reference of the implicit
+    solver's tests and benchmark)."""
+    ops = _ops()
+    if rayleigh is not None:
+        ops.rayleigh(float(rayleigh[0]), float(rayleigh[1]), 0.0, 0.0)
+    ops.constraints("Transformation")
+    ops.numberer("RCM")
+    ops.system(system)
+    ops.test("NormDispIncr", float(tol), int(max_iter), 0)
+    ops.algorithm("Newton")
+    ops.integrator("Newmark", float(gamma), float(beta))
+    ops.analysis("Transient")
 
 
 def _rigid_velocity_field(model: Model, v0: np.ndarray) -> np.ndarray:

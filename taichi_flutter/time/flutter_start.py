@@ -38,14 +38,19 @@ class BranchMotion:
     def from_point(cls, fm_solver, point, node: int, amplitude: float) -> "BranchMotion":
         """The branch point ``point`` (fullmode.BranchPoint) scaled so that the torsion at model node index
         ``node`` has amplitude ``amplitude`` (rad) and zero phase (a maximum at t = 0)."""
-        prob = fm_solver.problem
-        dofs = prob.system.dofs
-        x6 = dofs.expand(point.x.real) + 1j * dofs.expand(point.x.imag)
+        return cls.from_vector(fm_solver.problem.system.dofs, point.lam, point.x, fm_solver.deck_motion(point.x),
+                               point.U, node, amplitude)
+
+    @classmethod
+    def from_vector(cls, dofs, lam, x, deck_motion, speed: float, node: int, amplitude: float) -> "BranchMotion":
+        """From an eigenpair (``lam``, reduced ``x``) and its deck motion, scaled as :meth:`from_point`
+        (``dofs``: the structural system's DOF map, ``StructuralSystem.dofs``)."""
+        x = np.asarray(x, dtype=complex)
+        x6 = dofs.expand(x.real) + 1j * dofs.expand(x.imag)
         if abs(x6[node, 3]) == 0.0:
             raise ValueError(f"the branch motion has no torsion at node index {node}: cannot scale it there")
         scale = float(amplitude) / x6[node, 3]
-        return cls(complex(point.lam), np.asarray(point.x) * scale, x6 * scale,
-                   np.asarray(fm_solver.deck_motion(point.x)) * scale, float(point.U))
+        return cls(complex(lam), x * scale, x6 * scale, np.asarray(deck_motion, dtype=complex) * scale, float(speed))
 
     @property
     def torsion_amplitudes(self) -> np.ndarray:

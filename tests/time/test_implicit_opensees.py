@@ -47,18 +47,8 @@ def portal_frame():
 
 def opensees_newmark(model, masses, v0, dt, n_steps, node, linear):
     om = tos.build(model, nodal_masses=masses, linear=linear)
-    fixed = model.fixed
-    for i in range(model.n_nodes):
-        for d in range(6):
-            if not fixed[i, d] and v0[i, d] != 0.0:
-                ops.setNodeVel(om.node_tag(i), d + 1, float(v0[i, d]), "-commit")
-    ops.constraints("Transformation")
-    ops.numberer("RCM")
-    ops.system("UmfPack")
-    ops.test("NormDispIncr", 1e-12, 50, 0)
-    ops.algorithm("Newton")
-    ops.integrator("Newmark", 0.5, 0.25)
-    ops.analysis("Transient")
+    tos.set_initial_velocity(om, model, v0)
+    tos.define_newmark(tol=1e-12)
     u = np.zeros((n_steps + 1, 6))
     for k in range(1, n_steps + 1):
         assert ops.analyze(1, float(dt)) == 0, f"OpenSees step {k} failed"
