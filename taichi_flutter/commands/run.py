@@ -1,9 +1,13 @@
-"""``taichi-flutter run``: explicit time integration of a batch of cases of one model (docs/cli.md).
+"""``taichi-flutter run``: time integration of a batch of cases of one model (docs/cli.md): explicit (Taichi,
+all cases in one kernel; the default) or implicit (``--integrator newmark|hht|generalized-alpha``: SciPy, one
+case per process, :mod:`taichi_flutter.commands.run_implicit`).
 
     taichi-flutter run MODEL.toml --geometry large-deformation --duration 600 --dt auto \
         --perturb mode=T-S-1,amplitude=0.5:4:0.5deg --damping 0.003 --damping-modes V-S-1,T-S-1 \
         [--rf RF.toml --speeds 30:44:2] [--record nodes=mid,dofs=uz+rx,every=0.02s] \
         -o RESULTS.h5 [--json SUMMARY.json] [--checkpoint-every 60] [--resume] [--arch cpu|cuda]
+    taichi-flutter run MODEL.toml --integrator newmark|hht|generalized-alpha --dt 0.01 [--hht-alpha 0.05]
+        [--rho-inf 0.8] [--processes N] ... (the same cases, recorders and results file; no checkpoints)
 
 The cases are every combination of the wind speeds (``--speeds``), damping ratios (``--damping``) and
 perturbation amplitudes (each ``--perturb``, each of its amplitudes), in that order (speed slowest).
@@ -39,7 +43,7 @@ def _err(msg):
 
 
 def register(sub):
-    p = sub.add_parser("run", help="explicit time integration of many cases at once (Taichi)",
+    p = sub.add_parser("run", help="time integration of many cases (explicit: Taichi, all at once; implicit: SciPy)",
                        description=__doc__, formatter_class=_Formatter)
     p.add_argument("model", help="model file (TOML), e.g. a form-found bridge (its saved dead-load state)")
     p.add_argument("--geometry", choices=GEOMETRIES, default="large-deformation",
@@ -86,6 +90,12 @@ def register(sub):
     p.add_argument("--resume", action="store_true",
                    help="continue from RESULTS.ckpt.h5 (same model and options; --duration may be longer)")
     p.add_argument("--arch", choices=("cpu", "cuda"), default="cpu", help="Taichi backend (float64)")
+    from taichi_flutter.commands.run_implicit import INTEGRATORS, register_options
+
+    p.add_argument("--integrator", choices=("explicit",) + INTEGRATORS, default="explicit",
+                   help="explicit central differences (default) or an implicit scheme (needs --dt VALUE; "
+                        "docs/implicit-solver.md)")
+    register_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar, memory report or summary lines")
     p.set_defaults(func=run)
 
@@ -276,16 +286,42 @@ class ModeBook:
 # ------------------------------------------------------------------------------------------------------
 # the command
 # ------------------------------------------------------------------------------------------------------
-def run(args):
-    t_wall0 = time.perf_counter()
-    quiet = args.quiet
-    log = (lambda *a: None) if quiet else (lambda msg: print(msg, file=sys.stderr))
+@dataclass
+class Setup:
+    """What both integrators take from the options and the model: the cases (speed x damping x perturbation
+    combinations), their Rayleigh coefficients and initial perturbations, the modes behind them."""
 
+    dt_opt: object          # 'auto' or seconds
+    scheme: object          # the implicit Scheme, None for --integrator explicit
+    records: list | None
+    out: Path
+    ckpt_path: Path
+    model: object
+    system: object
+    load_case: str | None
+    initial: object
+    book: ModeBook
+    damp_modes: list | None
+    dampings: np.ndarray
+    deck: np.ndarray | None
+    pert_cases: list
+    speed_list: list
+    combos: list
+    alpha: np.ndarray
+    beta: np.ndarray
+    version: str
+
+
+def prepare(args) -> Setup:
+    """Options, model, modes, damping and cases (``docs/cli.md``); bad input raises UserError."""
     # --- options that need no model ----------------------------------------------------------------
     if not (args.duration > 0 and np.isfinite(args.duration)):
         raise _err(f"--duration {args.duration!r}: must be a positive number of seconds")
     if args.checkpoint_every is not None and not args.checkpoint_every > 0:
         raise _err(f"--checkpoint-every {args.checkpoint_every!r}: must be > 0 s")
+    from taichi_flutter.commands.run_implicit import check_options
+
+    scheme = check_options(args)  # integrator options (None: explicit); before anything is loaded
     dt_opt = args.dt
     if dt_opt != "auto":
         try:
@@ -346,9 +382,6 @@ def run(args):
     from taichi_flutter.fem.damping import rayleigh_coefficients
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
-    from taichi_flutter.time.explicit import ExplicitSolver, Recorder
-    from taichi_flutter.time.explicit_stability import SAFETY, stability_bound
-    from taichi_flutter.time.results import file_sha256, read_checkpoint, write_checkpoint, write_results
 
     system = StructuralSystem(model)
     load_case = args.load_case
@@ -387,9 +420,31 @@ def run(args):
                        f"{len(dampings)} damping values x {len(pert_cases)} perturbations); omit --cases or "
                        f"give --cases {len(combos)}")
         combos = combos * args.cases
-    C = len(combos)
     alpha = np.array([ab[d][0] for _, d, _ in combos])
     beta = np.array([ab[d][1] for _, d, _ in combos])
+    return Setup(dt_opt, scheme, records, out, ckpt_path, model, system, load_case, initial, book, damp_modes,
+                 dampings, deck, pert_cases, speed_list, combos, alpha, beta, __version__)
+
+
+def run(args):
+    t_wall0 = time.perf_counter()
+    log = (lambda *a: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    setup = prepare(args)
+    if setup.scheme is not None:
+        from taichi_flutter.commands.run_implicit import run_implicit
+
+        return run_implicit(args, setup, t_wall0, log)
+    from taichi_flutter.time.explicit import ExplicitSolver, Recorder
+    from taichi_flutter.time.explicit_stability import SAFETY, stability_bound
+    from taichi_flutter.time.results import file_sha256, read_checkpoint, write_checkpoint, write_results
+
+    quiet = args.quiet
+    dt_opt, records, out, ckpt_path = setup.dt_opt, setup.records, setup.out, setup.ckpt_path
+    model, system, load_case, initial, book = setup.model, setup.system, setup.load_case, setup.initial, setup.book
+    damp_modes, dampings, deck, pert_cases = setup.damp_modes, setup.dampings, setup.deck, setup.pert_cases
+    speed_list, combos, alpha, beta = setup.speed_list, setup.combos, setup.alpha, setup.beta
+    C = len(combos)
+    f_dead = system.external_force(load_case)
 
     # --- time step (before compiling: a refused dt fails fast) ---------------------------------------
     if args.geometry == "linear":
@@ -417,9 +472,7 @@ def run(args):
     recorders = [_make_recorder(Recorder, s, model, deck, dt, system.dofs.master_of) for s in specs]
     plugins, rf_sha = [], None
     if args.rf is not None:
-        first_amp = np.array([pert_cases[p]["amplitude"] if pert_cases[p]["unit"] == "rad" else 0.0
-                              for _, _, p in combos])
-        plugins = [_wind_plugin(model, args, np.array([speed_list[s] for s, _, _ in combos]), initial.u, first_amp)]
+        plugins = [_wind_plugin(model, args, setup, initial.u)]
         rf_sha = file_sha256(args.rf)
 
     config = {
@@ -498,9 +551,9 @@ def run(args):
     run_t0 = time.perf_counter()
 
     def snapshot(complete: bool):
-        return _results(solver, model, args, config, combos, speed_list, dampings, pert_cases, damp_modes, book,
-                        recorders, dt, n_steps, sb, wall_before + time.perf_counter() - t_wall0,
-                        time.perf_counter() - run_t0, step0, resumed_from, __version__, complete)
+        return _results(solver, args, config, setup, recorders, dt, n_steps, sb,
+                        wall_before + time.perf_counter() - t_wall0, time.perf_counter() - run_t0, step0, resumed_from,
+                        complete)
 
     def checkpoint():
         res = snapshot(False)
@@ -542,7 +595,7 @@ def run(args):
         print(f"{model.name}: {C} cases x {remaining} steps in {run_wall:.2f} s "
               f"({res.attrs['case_steps_per_s']:.4g} case-steps/s; compile {solver.info.get('compile_s', 0):.1f} s); "
               f"{len(insts)} unstable; results {out}")
-    summary = _summary(res, out, ckpt_path if ck_steps else None, n_ckpt[0], recorders)
+    summary = _summary(res, out, ckpt_path if ck_steps else None, n_ckpt[0])
     write_json(args.json, summary)
     solver.close()
     return 0
@@ -635,18 +688,15 @@ def _make_recorder(Recorder, spec: RecordSpec, model, deck, dt, master_of):
     return Recorder(nodes, spec.dofs, every, spec.name)
 
 
-def _wind_plugin(model, args, speeds, reference_u, torsion_amplitude):
-    """Self-excited forces of the RF model on the deck (imported lazily: the only aerodynamic dependency).
-    The amplitude tracker starts from the case's torsional perturbation amplitude (0 otherwise)."""
+def wind_options(model, args):
+    """The RF model of ``--rf`` and the ``--frozen-amplitude`` (SI, or None), checked against the model."""
     from taichi_flutter.aero.rational_function import load_rf_toml
-    from taichi_flutter.time.self_excited import SelfExcitedForces
 
     try:
         rf = load_rf_toml(args.rf)
     except ValueError as exc:
         raise _err(f"--rf {args.rf}: {exc}") from None
     frozen = None
-    initial = torsion_amplitude if rf.amplitude_dof == "alpha" else 0.0
     if args.frozen_amplitude is not None:
         vals, unit = parse_amplitudes(args.frozen_amplitude, f"--frozen-amplitude {args.frozen_amplitude!r}")
         want = "rad" if rf.amplitude_dof == "alpha" else "m"
@@ -657,54 +707,65 @@ def _wind_plugin(model, args, speeds, reference_u, torsion_amplitude):
         frozen = vals[0]
     if "deck" not in model.groups:
         raise _err(f"--rf {args.rf}: the model has no 'deck' node group (the self-excited forces act on it)")
+    if not args.rho > 0:
+        raise _err(f"--rho {args.rho!r}: the air density must be > 0 kg/m^3")
+    return rf, frozen
+
+
+def tracker_start(setup, rf) -> np.ndarray:
+    """(C,) initial amplitude of the RF amplitude tracker: the case's torsional perturbation amplitude (for
+    an RF model with torsion levels), 0 otherwise."""
+    pc = [setup.pert_cases[p] for _, _, p in setup.combos]
+    if rf.amplitude_dof != "alpha":
+        return np.zeros(len(pc))
+    return np.array([p["amplitude"] if p["unit"] == "rad" else 0.0 for p in pc])
+
+
+def _wind_plugin(model, args, setup, reference_u):
+    """Self-excited forces of the RF model on the deck (imported lazily: the only aerodynamic dependency).
+    The amplitude tracker starts from the case's torsional perturbation amplitude (0 otherwise)."""
+    from taichi_flutter.time.self_excited import SelfExcitedForces
+
+    rf, frozen = wind_options(model, args)
+    speeds = np.array([setup.speed_list[s] for s, _, _ in setup.combos])
     try:
         return SelfExcitedForces(model, rf, speeds, rho=args.rho, group="deck", frozen_amplitude=frozen,
-                                 initial_amplitude=initial, reference_u=reference_u)
+                                 initial_amplitude=tracker_start(setup, rf), reference_u=reference_u)
     except ValueError as exc:
         raise _err(f"--rf {args.rf}: {exc}") from None
 
 
-def _results(solver, model, args, config, combos, speed_list, dampings, pert_cases, damp_modes, book, recorders,
-             dt, n_steps, sb, wall_total, run_wall, step0, resumed_from, version, complete):
-    from taichi_flutter.time.results import RecorderData, RunResults
-
-    st_step = solver._step
-    C = solver.n_cases
-    ins = solver.instabilities(dt)
-    steps_run = st_step - step0
-    attrs = {
+def common_attrs(args, setup, model_sha256, rf_sha256, complete) -> dict:
+    """Root attributes of a results file that do not depend on the integrator (docs/results-file.md)."""
+    model, book, damp_modes = setup.model, setup.book, setup.damp_modes
+    return {
         "title": f"taichi-flutter run of {model.name}",
         "complete": bool(complete),
-        "package": "taichi-flutter", "package_version": version,
+        "package": "taichi-flutter", "package_version": setup.version,
         "command": " ".join(sys.argv) if sys.argv else "",
         "options_json": {k: v for k, v in vars(args).items() if k != "func"},
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "model_name": model.name, "model_path": str(Path(args.model).resolve()),
-        "model_sha256": config["model_sha256"],
-        "geometry": args.geometry, "load_case": config["load_case"] or "",
-        "dt": float(dt), "dt_limit": float(sb.dt_limit), "dt_safety": float(dt / sb.dt_limit),
-        "omega_max_bound": float(sb.omega_max), "omega_max_bound_where": sb.which,
-        "duration": float(n_steps * dt), "n_steps": int(n_steps), "n_cases": int(C),
-        "step": int(st_step), "time": float(solver._t),
-        "arch": args.arch, "lanes": int(solver.lanes),
-        "wall_s_total": float(wall_total), "run_wall_s": float(run_wall),
-        "case_steps_per_s": float(steps_run * C / max(run_wall, 1e-12)) if steps_run else 0.0,
-        "compile_s": float(solver.info.get("compile_s", 0.0)),
-        "initial_residual": float(solver.info.get("initial_residual", 0.0)),
-        "equilibrated": bool(solver.info.get("equilibrated", False)),
-        "memory_device_bytes": int(sum(v for k, v in solver.memory_bytes(0).items() if not k.endswith("_history"))),
-        "resumed_from_time": resumed_from,
+        "model_sha256": model_sha256,
+        "geometry": args.geometry, "load_case": setup.load_case or "",
+        "integrator": args.integrator,
+        "arch": args.arch,
         "rf_path": str(Path(args.rf).resolve()) if args.rf else None,
-        "rf_sha256": config["rf_sha256"], "air_density": args.rho if args.rf else None,
+        "rf_sha256": rf_sha256, "air_density": args.rho if args.rf else None,
         "damping_modes": ",".join(book.describe(j) for j in damp_modes) if damp_modes else None,
         "damping_mode_frequencies_hz": [float(book.res.omega[j] / (2 * np.pi)) for j in damp_modes]
         if damp_modes else None,
     }
+
+
+def case_table(setup) -> tuple[dict, dict]:
+    """Per-case parameters (``/cases`` of the results file) and their units."""
+    combos, pert_cases = setup.combos, setup.pert_cases
     pc = [pert_cases[p] for _, _, p in combos]
     cases = {
-        "wind_speed": np.array([speed_list[s] for s, _, _ in combos], dtype=float),
-        "damping_ratio": np.array([dampings[d] for _, d, _ in combos], dtype=float),
-        "rayleigh_alpha": np.asarray(solver.alpha, dtype=float), "rayleigh_beta": np.asarray(solver.beta, dtype=float),
+        "wind_speed": np.array([setup.speed_list[s] for s, _, _ in combos], dtype=float),
+        "damping_ratio": np.array([setup.dampings[d] for _, d, _ in combos], dtype=float),
+        "rayleigh_alpha": np.asarray(setup.alpha, dtype=float), "rayleigh_beta": np.asarray(setup.beta, dtype=float),
         "perturbation": np.array([p["description"] for p in pc], dtype=object),
         "perturb_mode": np.array([p["label"] or "" for p in pc], dtype=object),
         "perturb_mode_number": np.array([(p["mode"] + 1) if p["mode"] is not None else 0 for p in pc], dtype=np.int64),
@@ -713,11 +774,41 @@ def _results(solver, model, args, config, combos, speed_list, dampings, pert_cas
         "perturb_dof": np.array([p["dof"] for p in pc], dtype=object),
         "perturb_node_id": np.array([p["node_id"] for p in pc], dtype=np.int64),
         "perturb_kind": np.array([p["kind"] for p in pc], dtype=object),
-        "dt_critical": np.asarray(sb.dt_critical, dtype=float),
     }
     case_units = {"wind_speed": "m/s", "damping_ratio": "1", "rayleigh_alpha": "1/s", "rayleigh_beta": "s",
                   "perturb_amplitude": "see perturb_amplitude_units (m or rad)", "dt_critical": "s",
                   "perturb_mode_number": "1", "perturb_node_id": "1"}
+    return cases, case_units
+
+
+def _results(solver, args, config, setup, recorders, dt, n_steps, sb, wall_total, run_wall, step0, resumed_from,
+             complete):
+    from taichi_flutter.time.results import RecorderData, RunResults
+
+    model = setup.model
+    st_step = solver._step
+    C = solver.n_cases
+    ins = solver.instabilities(dt)
+    steps_run = st_step - step0
+    attrs = common_attrs(args, setup, config["model_sha256"], config["rf_sha256"], complete)
+    attrs.update({
+        "dt": float(dt), "dt_limit": float(sb.dt_limit), "dt_safety": float(dt / sb.dt_limit),
+        "omega_max_bound": float(sb.omega_max), "omega_max_bound_where": sb.which,
+        "duration": float(n_steps * dt), "n_steps": int(n_steps), "n_cases": int(C),
+        "step": int(st_step), "time": float(solver._t),
+        "lanes": int(solver.lanes),
+        "wall_s_total": float(wall_total), "run_wall_s": float(run_wall),
+        "case_steps_per_s": float(steps_run * C / max(run_wall, 1e-12)) if steps_run else 0.0,
+        "compile_s": float(solver.info.get("compile_s", 0.0)),
+        "initial_residual": float(solver.info.get("initial_residual", 0.0)),
+        "equilibrated": bool(solver.info.get("equilibrated", False)),
+        "memory_device_bytes": int(sum(v for k, v in solver.memory_bytes(0).items() if not k.endswith("_history"))),
+        "resumed_from_time": resumed_from,
+    })
+    cases, case_units = case_table(setup)
+    cases["rayleigh_alpha"] = np.asarray(solver.alpha, dtype=float)
+    cases["rayleigh_beta"] = np.asarray(solver.beta, dtype=float)
+    cases["dt_critical"] = np.asarray(sb.dt_critical, dtype=float)
     recs = {rec.name: RecorderData.from_recorder(rec, model) for rec in recorders}
     instab = {"case": [i.case for i in ins], "step": [i.step for i in ins], "time": [i.t for i in ins],
               "node_id": [i.node_id for i in ins], "node_index": [i.node for i in ins]}
@@ -753,7 +844,13 @@ def _plain(x):
     return None if isinstance(x, float) and not np.isfinite(x) else x
 
 
-def _summary(res, out, ckpt_path, n_ckpt, recorders) -> dict:
+def _half_range(x) -> float:
+    """Half the peak-to-peak range of the finite samples (an implicit case that failed has NaN after)."""
+    x = x[np.isfinite(x)]
+    return float(0.5 * np.ptp(x)) if x.size else None
+
+
+def _summary(res, out, ckpt_path, n_ckpt, extra: dict | None = None) -> dict:
     a = res.attrs
     cases = []
     C = res.n_cases
@@ -764,19 +861,20 @@ def _summary(res, out, ckpt_path, n_ckpt, recorders) -> dict:
             if len(rd.dof) <= 12 and rd.data.shape[1]:
                 x = rd.data[c]
                 tail = x[-max(1, x.shape[0] // 4):]
-                amp[name] = {lab: float(0.5 * np.ptp(x[:, k])) for k, lab in enumerate(rd.labels)}
-                amp_end[name] = {lab: float(0.5 * np.ptp(tail[:, k])) for k, lab in enumerate(rd.labels)}
+                amp[name] = {lab: _half_range(x[:, k]) for k, lab in enumerate(rd.labels)}
+                amp_end[name] = {lab: _half_range(tail[:, k]) for k, lab in enumerate(rd.labels)}
         entry["amplitude"] = amp
         entry["amplitude_last_quarter"] = amp_end
         entry["unstable"] = bool(c in set(int(i) for i in res.instabilities.get("case", [])))
         cases.append(entry)
-    return {
+    summary = {
         "results": str(out), "checkpoint": str(ckpt_path) if ckpt_path else None, "checkpoints_written": n_ckpt,
         "model": a["model_name"], "model_path": a["model_path"], "model_sha256": a["model_sha256"],
-        "geometry": a["geometry"], "dt": a["dt"], "dt_limit": a["dt_limit"], "n_steps": a["n_steps"],
+        "geometry": a["geometry"], "integrator": a.get("integrator", "explicit"), "dt": a["dt"],
+        "dt_limit": a.get("dt_limit"), "n_steps": a["n_steps"],
         "duration": a["duration"], "n_cases": C, "wall_s": a["wall_s_total"], "run_wall_s": a["run_wall_s"],
-        "compile_s": a["compile_s"], "case_steps_per_s": a["case_steps_per_s"],
-        "memory_device_bytes": a["memory_device_bytes"], "resumed_from_time": a.get("resumed_from_time"),
+        "compile_s": a.get("compile_s"), "case_steps_per_s": a["case_steps_per_s"],
+        "memory_device_bytes": a.get("memory_device_bytes"), "resumed_from_time": a.get("resumed_from_time"),
         "units": {"dt": "s", "duration": "s", "wind_speed": "m/s (null: no wind)",
                   "amplitude": "half the peak-to-peak range of each channel over the record (m, rad, m/s, rad/s)"},
         "recorders": {name: {"channels": rd.labels, "n_samples": int(len(rd.t)), "every": rd.every}
@@ -786,3 +884,5 @@ def _summary(res, out, ckpt_path, n_ckpt, recorders) -> dict:
         "plugins": [p["report"] for p in res.plugins],
         "cases": cases,
     }
+    summary.update(extra or {})
+    return summary

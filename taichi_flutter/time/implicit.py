@@ -81,6 +81,15 @@ __all__ = [
 ]
 
 
+def _step_failed(message: str, residual=None) -> ConvergenceError:
+    """A :class:`ConvergenceError` carrying the reduced residual of the step's last iterate (``residual``,
+    None where there is none), so that a caller can say where the step failed (the node of its largest
+    entry: ``dofs.expand``)."""
+    err = ConvergenceError(message)
+    err.residual = None if residual is None else np.array(residual, dtype=float)
+    return err
+
+
 # ------------------------------------------------------------------------------------------------------
 # schemes
 # ------------------------------------------------------------------------------------------------------
@@ -866,7 +875,8 @@ class ImplicitSolver:
             return (self._step_large if self.large else self._step_constant)(ds, h)
         except ConvergenceError as exc:
             if depth >= self.max_cuts:
-                raise ConvergenceError(f"t = {ds.t + h:.6g} s: {exc} (after {depth} step cuts to dt = {h:.3g} s)") from None
+                raise _step_failed(f"t = {ds.t + h:.6g} s: {exc} (after {depth} step cuts to dt = {h:.3g} s)",
+                                   getattr(exc, "residual", None)) from None
             mid, i1 = self._step_with_cuts(ds, 0.5 * h, depth + 1)
             end, i2 = self._step_with_cuts(mid, 0.5 * h, depth + 1)
             return end, {"iterations": i1["iterations"] + i2["iterations"], "residual": i2["residual"],
@@ -934,7 +944,7 @@ class ImplicitSolver:
                     self.external.commit(kin)
                 return new, {"iterations": it, "residual": rnorm / scale, "cuts": 0, "history": history}
             if not np.isfinite(rnorm) or (r0 is not None and rnorm > 1e8 * max(r0, 1e-300)):
-                raise ConvergenceError(f"residual diverged to {rnorm:.3g}")
+                raise _step_failed(f"residual diverged to {rnorm:.3g}", r)
             r0 = rnorm if r0 is None else r0
             mats = self._external_tangent(kin, self.T0) if kin is not None else None
             if mats is not None and mats is not ext_key:
@@ -954,7 +964,7 @@ class ImplicitSolver:
                 if self.external is None or not hasattr(self.external, "tangent"):
                     self._lu_cache[key] = lu
             D = D + self._solve(lu, r)
-        raise ConvergenceError(f"no convergence in {self.max_iterations} iterations (residual {rnorm / scale:.3e})")
+        raise _step_failed(f"no convergence in {self.max_iterations} iterations (residual {rnorm / scale:.3e})", r)
 
     def _effective_constant(self, c1, c2):
         S = self._const_part.get((c1, c2))
@@ -1058,7 +1068,7 @@ class ImplicitSolver:
                     self.external.commit(kin)
                 return new, {"iterations": it, "residual": rnorm / scale, "cuts": 0, "history": history}
             if not np.isfinite(rnorm) or (r0 is not None and rnorm > 1e8 * max(r0, 1e-300)):
-                raise ConvergenceError(f"residual diverged to {rnorm:.3g} at iteration {it}")
+                raise _step_failed(f"residual diverged to {rnorm:.3g} at iteration {it}", r)
             r0 = rnorm if r0 is None else r0
             slow = rprev is not None and rnorm > 0.25 * rprev
             rprev = rnorm
@@ -1077,8 +1087,8 @@ class ImplicitSolver:
             f_int, K_new = pat.evaluate(state, tangent=self.newton == "full")
             K = K_new if self.newton == "full" else K
             timing["evaluate"] += time.perf_counter() - t0
-        raise ConvergenceError(f"no convergence in {self.max_iterations} iterations (residual {rnorm / scale:.3e}, "
-                               f"tolerance {self.force_tol:g})")
+        raise _step_failed(f"no convergence in {self.max_iterations} iterations (residual {rnorm / scale:.3e}, "
+                           f"tolerance {self.force_tol:g})", r)
 
     def _effective_large(self, state, T, K, A_step, C, kin, theta_full, B_rest, c1, c2, h):
         """Newton matrix: d(residual)/d(spin and translation corrections), see the module docstring.
