@@ -421,7 +421,12 @@ def deck_mac(solver, x, y) -> float:
     return mac(track_vector(solver, x), track_vector(solver, y))
 
 
-IDENTITY_WEIGHT = 0.5
+#: weight of the branch's identity (its structural mode's deck motion) in :func:`_pick`. 2.0: with 0.5,
+#: paper_1650m's T-S-1 branch tracked from 12 m/s (2 or 0.5 m/s steps) went through the avoided crossing
+#: with the cable mode C-L-A-1 near 16 m/s and stayed on it (0.1884 Hz, damping ~0, identity similarity
+#: 0.18 at 20 m/s), while the torsional branch (0.1865 Hz, similarity 0.83) flutters; with 2.0 every start
+#: (8, 12 m/s; 0.5-2 m/s steps) returns to the torsional branch after the crossing
+IDENTITY_WEIGHT = 2.0
 
 
 def set_branch_identity(solver, j: int) -> None:

@@ -124,7 +124,8 @@ def time_case(model, rf, config, geometry: str, fd_cases: dict, damping: float, 
                           config.start_factor * np.deg2rad(_lco_at(fd_cases[damping], U)["amplitude_deg"])
                           for m, U in zip(motions, speeds)])
     if log:
-        log(f"{geometry} xi = {damping:g}: " + ", ".join(f"{U:g} m/s from {k}" for U, k in zip(speeds, start_kind)))
+        log(f"{geometry} xi = {damping:g} starts: " + ", ".join(
+            f"{U:g} m/s {k} {np.rad2deg(a):.3g} deg" for U, k, a in zip(speeds, start_kind, start_amp)))
     solver.set_state(state)
     chunk = max(rec_deck.every, (max(1, n_steps // 50) // rec_deck.every) * rec_deck.every)
     t0 = time.perf_counter()
