@@ -27,31 +27,62 @@ def _save(fig, path: Path, written: list):
     written.append(str(path))
 
 
-def lco_amplitude(outdir, fd, td_cases, written):
-    """Stable torsional amplitude at mid-span vs wind speed: cases 1-6 (Fig. 14)."""
+#: Table 7 case numbers (paper): frequency domain 1, 2; stress stiffening 3, 5; large deformation 4, 6
+TABLE7 = {("frequency", 0.0): 1, ("frequency", 0.003): 2, ("stress-stiffening", 0.0): 3,
+          ("large-deformation", 0.0): 4, ("stress-stiffening", 0.003): 5, ("large-deformation", 0.003): 6}
+
+
+def _case_label(kind: str, xi: float) -> str:
+    n = TABLE7.get((kind, round(float(xi), 6)))
+    return (f"case {n}: " if n else "") + (f"{kind}, " if kind != "frequency" else "frequency domain, ") \
+        + f"xi = {100 * xi:g} %"
+
+
+def lco_amplitude(outdir, fd, td_cases, written, name="lco_amplitude.png"):
+    """Stable torsional amplitude at mid-span vs wind speed: cases 1-6 (Fig. 14), one panel per damping.
+
+    Time domain: filled markers = settled by the stated criterion, open = not settled (the mean of the
+    last cycles); a short bar joined by a thin line = A_inf, the LCO the run's envelope is heading for
+    (``alpha_amplitude_inf_deg``; lighter where the record covers less than one attraction time)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for xi, table in fd.items():
+    xis = sorted({float(x) for x in fd} | {c["damping"] for cs in td_cases.values() for c in cs})
+    fig, axes = plt.subplots(1, len(xis), figsize=(6.2 * len(xis), 4.6), sharey=True, squeeze=False)
+    for ax, xi in zip(axes[0], xis):
+        table = next((t for x, t in fd.items() if abs(float(x) - xi) < 1e-12), [])
         pts = [(r["speed"], r["amplitude_deg"]) for r in table if r["stable"]]
         if pts:
             u, a = np.array(pts).T
-            ax.plot(u, a, "k-" if xi == 0 else "k--", label=f"frequency domain, xi = {100 * xi:g} %")
-    for geom, cases in td_cases.items():
-        color, marker = STYLE.get(geom, ("k", "x"))
-        for xi in sorted({c["damping"] for c in cases}):
+            ax.plot(u, a, "k-", lw=1.2, label=_case_label("frequency", xi))
+        for geom, cases in td_cases.items():
+            color, marker = STYLE.get(geom, ("k", "x"))
             sel = [c for c in cases if c["damping"] == xi and "alpha_amplitude_deg" in c]
-            if sel:
-                ax.plot([c["speed"] for c in sel], [c["alpha_amplitude_deg"] for c in sel], marker=marker,
-                        color=color, mfc="none" if xi > 0 else color, ls=":" if xi > 0 else "-",
-                        label=f"time domain, {geom}, xi = {100 * xi:g} %")
-    ax.set_xlabel("wind speed U (m/s)")
-    ax.set_ylabel("stable torsional amplitude at mid-span (deg)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _save(fig, Path(outdir) / "lco_amplitude.png", written)
+            if not sel:
+                continue
+            u = np.array([c["speed"] for c in sel])
+            a = np.array([c["alpha_amplitude_deg"] for c in sel])
+            ok = np.array([bool(c.get("settled")) for c in sel])
+            ax.plot(u, a, color=color, lw=0.8, label=_case_label(geom, xi))
+            ax.plot(u[ok], a[ok], marker, color=color, ls="none")
+            ax.plot(u[~ok], a[~ok], marker, color=color, mfc="white", ls="none")
+            for c, ui, ai in zip(sel, u, a):
+                ainf = c.get("alpha_amplitude_inf_deg")
+                if ainf is None or not c.get("oscillating"):
+                    continue
+                light = not (c.get("extrapolation_covered", 0.0) >= 1.0)
+                ax.plot([ui, ui], [ai, ainf], color=color, lw=0.6, alpha=0.4 if light else 0.9)
+                ax.plot([ui], [ainf], "_", color=color, ms=9, mew=1.5, alpha=0.4 if light else 1.0)
+        ax.plot([], [], "o", color="0.4", label="time domain: settled")
+        ax.plot([], [], "o", color="0.4", mfc="white", label="time domain: not settled")
+        ax.plot([], [], "_", color="0.4", ms=9, mew=1.5, label="A_inf (light: record < 1 attraction time)")
+        ax.set_title(f"xi = {100 * xi:g} %")
+        ax.set_xlabel("wind speed U (m/s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel("stable torsional amplitude at mid-span (deg)")
+    _save(fig, Path(outdir) / name, written)
 
 
-def time_histories(outdir, runs, case, written):
+def time_histories(outdir, runs, case, written, name="mid_span_histories.png"):
     """Mid-span torsion and vertical displacement histories at one case (Figs. 13, 22, 33)."""
     plt = _plt()
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -67,45 +98,58 @@ def time_histories(outdir, runs, case, written):
     for a in axes:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    _save(fig, Path(outdir) / "mid_span_histories.png", written)
+    _save(fig, Path(outdir) / name, written)
 
 
-def span_shapes(outdir, runs, analyses, case, x, fd_span, written):
-    """Span-wise stable torsional amplitude (Fig. 15) and mean vertical displacement (Figs. 18-19)."""
+#: span-wise panels of :func:`span_shapes`: key of ``analyse_run``'s arrays, axis label
+SPAN_PANELS = {"alpha_amp": ("span_alpha_deg", "torsional amplitude (deg)"),
+               "h_amp": ("span_h_amp", "vertical amplitude (m)"),
+               "h_mean": ("span_h_mean", "mean vertical displacement (m)")}
+
+
+def span_shapes(outdir, runs, analyses, case, x, fd_span, written, panels=("alpha_amp", "h_mean"),
+                name="span_amplitude_and_mean.png"):
+    """Span-wise stable torsional amplitude (Fig. 15) and mean vertical displacement (Figs. 18-19) at one
+    case (``panels``: keys of :data:`SPAN_PANELS`). ``fd_span``: the frequency-domain LCO's span-wise
+    shape, (x, alpha_deg) or {panel: (x, values)}, or None."""
     plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    for geom, an in analyses.items():
-        color = STYLE.get(geom, ("k", "x"))[0]
-        axes[0].plot(x, an["arrays"]["span_alpha_deg"][case], color=color, label=f"time domain, {geom}")
-        axes[1].plot(x, an["arrays"]["span_h_mean"][case], color=color, label=geom)
-    if fd_span is not None:
-        axes[0].plot(fd_span[0], fd_span[1], "k--", label="frequency domain (LCO at this speed)")
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.5 + 2.0 * len(panels)), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    if fd_span is not None and not isinstance(fd_span, dict):
+        fd_span = {"alpha_amp": fd_span}
+    for ax, panel in zip(axes, panels):
+        key, label = SPAN_PANELS[panel]
+        for geom, an in analyses.items():
+            color = STYLE.get(geom, ("k", "x"))[0]
+            ax.plot(x, an["arrays"][key][case], color=color, label=f"time domain, {geom}")
+        if fd_span and panel in fd_span:
+            ax.plot(fd_span[panel][0], fd_span[panel][1], "k--", label="frequency domain (LCO at this speed)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     run = next(iter(runs.values()))
     axes[0].set_title(f"U = {run.speeds[case]:g} m/s, xi = {100 * run.dampings[case]:g} %, stable stage")
-    axes[0].set_ylabel("torsional amplitude (deg)")
-    axes[1].set_ylabel("mean vertical displacement (m)")
-    axes[1].set_xlabel("arc length along the deck (m)")
-    for a in axes:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    _save(fig, Path(outdir) / "span_amplitude_and_mean.png", written)
+    axes[-1].set_xlabel("arc length along the deck (m)")
+    _save(fig, Path(outdir) / name, written)
 
 
-def spectrograms(outdir, specs, written):
+def spectrograms(outdir, specs, written, name="spectrograms.png", title=""):
     """STFT amplitude of mid-span torsion and vertical motion per geometry (Figs. 20-24)."""
     plt = _plt()
     fig, axes = plt.subplots(len(specs), 2, figsize=(10, 3.2 * len(specs)), squeeze=False)
     for r, (geom, (sa, sh, f0)) in enumerate(specs.items()):
-        for k, (sp, name) in enumerate(((sa, "torsion (rad)"), (sh, "vertical (m)"))):
+        for k, (sp, label) in enumerate(((sa, "torsion (rad)"), (sh, "vertical (m)"))):
             ax = axes[r, k]
             fmax = 6 * f0
             sel = sp.f <= fmax
             m = ax.pcolormesh(sp.t, sp.f[sel], np.log10(np.maximum(sp.amplitude[sel], 1e-12)), shading="auto")
             fig.colorbar(m, ax=ax, label="log10 amplitude")
-            ax.set_title(f"{geom}: {name}", fontsize=9)
+            ax.set_title(f"{geom}: {label}", fontsize=9)
             ax.set_xlabel("t (s)")
             ax.set_ylabel("f (Hz)")
-    _save(fig, Path(outdir) / "spectrograms.png", written)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    _save(fig, Path(outdir) / name, written)
 
 
 def harmonics_and_work(outdir, harmonics, works, written):

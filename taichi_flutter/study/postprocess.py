@@ -117,5 +117,8 @@ def aerodynamic_work(run, case: int, f0: float, window, rf, model, B: float, rho
     for name, m, f in (("lift_on_h", H, 0), ("moment_on_alpha", ALPHA, 2)):
         hc = harmonic_components(motion[:, :, m], fs, f0, ORDERS, axis=0, window=window)
         cw = component_work(F[:, :, f], hc, lengths=lengths, node_axis=1)
-        out[name] = {"mean_work_J": cw.mean_work().tolist(), "sign": np.sign(cw.mean_work()).astype(int).tolist()}
+        out[name] = {"mean_work_J": cw.mean_work().tolist(), "sign": np.sign(cw.mean_work()).astype(int).tolist(),
+                     # per period T_n inside the filters' valid interior (Fig. 30): t_n (s), work (orders, n) J
+                     "t_start_s": cw.t_start[cw.valid].tolist(),
+                     "span_work_J": np.compress(cw.valid, cw.span_work, axis=1).tolist()}
     return out

@@ -105,7 +105,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
                 bar.advance(90.0, f"{geom} xi={xi:g}: compiling")
                 per_step = len(config.speeds_at(xi)) * model.n_nodes / 3.0e7
                 batch = time_case(model, rf, config, geom, fd, xi,
-                                  progress=lambda k, text, ps=per_step: bar.advance(k * ps, text), log=None)
+                                  progress=lambda k, text, ps=per_step: bar.advance(k * ps, text), log=log)
                 _write_run(path, batch, config, model)
             batches.append(batch)
         runs[geom] = merge_runs(batches)
@@ -117,7 +117,8 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         lin = v["linear"]
         summary["frequency_domain"][str(xi)] = {
             "critical_speed": lin.critical_speed, "critical_frequency": lin.critical_frequency,
-            "rayleigh": {k: v["problem"].rayleigh[k] for k in ("alpha", "beta")}, "lco": lco_table(v)}
+            "rayleigh": {k: v["problem"].rayleigh[k] for k in ("alpha", "beta")}, "lco": lco_table(v),
+            "lco_span": lco_spans(v)}
         if lin.critical_branch is not None and lin.critical_branch != config.branch:
             summary["warnings"].append(
                 f"xi = {xi:g}: the lowest zero-damping crossing is on branch {lin.critical_branch} "
@@ -162,6 +163,14 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     write_json(out / "summary.json", summary)
     write_report(out / "report.md", summary, written)
     return json.loads((out / "summary.json").read_text())
+
+
+def lco_spans(fd_case: dict) -> list[dict]:
+    """Span-wise shape of each stable frequency-domain LCO of one case (Fig. 15): speed, x (m, deck arc
+    length), alpha_deg and h_m (amplitudes at each deck node)."""
+    return [{"speed": float(lc["speed"]), **{k: np.asarray(lc["span"][k], dtype=float).tolist()
+                                             for k in ("x", "alpha_deg", "h_m") if k in lc["span"]}}
+            for lc in fd_case["nonlinear"].lco if lc["stable"]]
 
 
 def _write_run(path: Path, run, config, model) -> None:

@@ -1,0 +1,149 @@
+"""Aerodynamic work on each harmonic component per cycle, integrated over the span, with its sign (paper
+Eqs. 40-41, Fig. 30), on models/paper_1650m with the shipped synthetic truss RF.
+
+    python experiments/aerodynamic_work.py [--speed 40] [--damping 0] [--all-speeds] [--study-dir out/paper_study]
+        [--out out/aerodynamic_work] [--quick] [--no-run]
+
+What it does
+------------
+Reads the paper's study (``paper_study.load_or_run``) and, at ``--speed`` (default 40 m/s, this model's
+counterpart of the paper's 32 m/s case 4, see harmonic_components.py), for each geometry replays the
+self-excited forces from the recorded deck motion with the RF model's NumPy reference at the per-node
+stable amplitudes (``study.postprocess.aerodynamic_work`` -> ``self_excited_history``: the lag states
+advanced between the deck recorder's samples), splits the deck's alpha and h into components 0..5 f0
+(``analysis.harmonics.harmonic_components``) and integrates the moment's work on each torsional component
+and the lift's work on each vertical component over consecutive periods T_n = 1/f0 and over the span
+with the nodes' tributary lengths (``analysis.work.component_work``): W_alpha_i and W_h_i of Eqs. 40-41,
+per period t_n (Fig. 30) and their mean over the periods inside the filters' valid interior. Positive =
+the wind feeds the component. ``--all-speeds`` does the same at every oscillating speed of ``--damping``
+(the mean work per component against speed).
+
+Accuracy: the deck is recorded at >= 12 samples per f0 cycle (5 Hz here: 27 per cycle, 5.5 per 5 f0
+cycle); the velocities are 4th-order differences of the components (``analysis.work.derivative``: error
+~ (omega dt)^4 / 30, ~1 % at 5 f0), and the replayed forces hold each node's amplitude at its stable
+value, so the super-harmonic works are estimates to a few per cent.
+
+JSON: per geometry the mean work per component (J per cycle over the span) and its sign, for moment on
+alpha and lift on h, the per-period series (t_n, W) plotted, and with ``--all-speeds`` the means per speed.
+
+Cost: ~5-10 s per case (the force replay).
+
+Output (``--out``): ``fig30_work_U<U>_xi<xi>.png`` (and ``work_vs_speed_xi<xi>.png``), ``aerodynamic_work.json``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import paper_study as ps
+
+from taichi_flutter.study import figures as fg
+
+NAME = "aerodynamic_work"
+KINDS = (("moment_on_alpha", "moment on torsion, W_alpha_i"), ("lift_on_h", "lift on vertical, W_h_i"))
+GEOM_LS = {"stress-stiffening": "--", "large-deformation": "-"}
+
+
+def work_at(st, geom: str, U: float, xi: float) -> dict:
+    from taichi_flutter.study.postprocess import aerodynamic_work
+
+    e = st.entry(geom, U, xi)
+    return aerodynamic_work(st.runs[geom], st.case(geom, U, xi), e["frequency"], tuple(e["window_s"]), st.rf,
+                            st.model, st.deck_width, st.config.rho)
+
+
+def plot_fig30(out, works, U, xi, name, written):
+    plt = fg._plt()
+    cmap = plt.get_cmap("tab10")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    for g, w in works.items():
+        for ax, (kind, title) in zip(axes[:2], KINDS):
+            t, W = np.asarray(w[kind]["t_start_s"]), np.asarray(w[kind]["span_work_J"])
+            for k, order in enumerate(w["orders"]):
+                if order == 0:
+                    continue
+                ax.plot(t, W[k], color=cmap(order), ls=GEOM_LS.get(g, "-"), lw=1.0, marker=".", ms=3,
+                        label=f"{g}: {order} f0")
+            ax.set_title(title, fontsize=9)
+    width = 0.8 / (2 * max(len(works), 1))
+    for j, (g, w) in enumerate(works.items()):
+        o = np.array(w["orders"], dtype=float)
+        color = fg.STYLE.get(g, ("k", "x"))[0]
+        for i, (kind, _) in enumerate(KINDS):
+            axes[2].bar(o - 0.4 + (2 * j + i + 0.5) * width, w[kind]["mean_work_J"], width, color=color,
+                        alpha=1.0 if i == 0 else 0.45, label=f"{g}: {'moment on alpha' if i == 0 else 'lift on h'}")
+    axes[2].set_title("mean work per cycle over the span (sign: + = the wind feeds it)", fontsize=9)
+    axes[2].set_xlabel("harmonic order i (component at i f0)")
+    for ax in axes[:2]:
+        ax.set_xlabel("t_n (s, start of the period)")
+    for ax in axes:
+        ax.set_yscale("symlog", linthresh=1e3)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel("work per period over the span (J)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=5, ncol=2)
+    fig.suptitle(f"aerodynamic work per component, U = {U:g} m/s, xi = {100 * xi:g} % (cf. paper Fig. 30)", fontsize=10)
+    fg._save(fig, out / name, written)
+
+
+def plot_vs_speed(out, per_speed, xi, name, written):
+    plt = fg._plt()
+    cmap = plt.get_cmap("tab10")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for g, rows in per_speed.items():
+        if not rows:
+            continue
+        u = [r["speed"] for r in rows]
+        for ax, (kind, title) in zip(axes, KINDS):
+            W = np.array([r[kind]["mean_work_J"] for r in rows])
+            for k, order in enumerate(rows[0]["orders"]):
+                if order == 0:
+                    continue
+                ax.plot(u, W[:, k], color=cmap(order), ls=GEOM_LS.get(g, "-"), marker="o", ms=3,
+                        label=f"{g}: {order} f0")
+            ax.set_title(title, fontsize=9)
+    for ax in axes:
+        ax.set_yscale("symlog", linthresh=1e3)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel("wind speed U (m/s)")
+        ax.set_ylabel("mean work per cycle over the span (J)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=5, ncol=2)
+    fig.suptitle(f"aerodynamic work per component against speed, xi = {100 * xi:g} %", fontsize=10)
+    fg._save(fig, out / name, written)
+
+
+def main(argv=None):
+    args, st, out, t0 = ps.start(NAME, __doc__, argv, speed=40.0, options=(
+        ("--all-speeds", dict(action="store_true", help="also the mean work at every oscillating speed")),))
+    U, xi = ps.chosen(st, args)
+    figures: list = []
+    works = {g: work_at(st, g, U, xi) for g in st.geometries if st.oscillating(g, U, xi)}
+    for g, w in works.items():
+        for kind, title in KINDS:
+            print(f"U = {U:g} m/s, {g:18s} {kind:16s} mean work per cycle (J), orders {w['orders']}: "
+                  + " ".join(f"{v:+.3e}" for v in w[kind]["mean_work_J"]) + f"  signs {w[kind]['sign']}")
+    if works:
+        plot_fig30(out, works, U, xi, f"fig30_work_U{U:g}_xi{xi:g}.png", figures)
+    payload = {"speed": U, "damping": xi, "units": "J per period T_n = 1/f0, integrated over the span",
+               "geometries": {g: {"case": ps.table7_case(g, xi), **w} for g, w in works.items()}}
+    if args.all_speeds:
+        per_speed = {}
+        for g in st.geometries:
+            run = st.runs[g]
+            speeds = [float(u) for u, d in zip(run.speeds, run.dampings) if abs(d - xi) < 1e-12]
+            per_speed[g] = [{"speed": u, **{k: v for k, v in work_at(st, g, u, xi).items()
+                                            if k in ("orders", "moment_on_alpha", "lift_on_h")}}
+                            for u in speeds if st.oscillating(g, u, xi)]
+            for r in per_speed[g]:
+                for kind in ("moment_on_alpha", "lift_on_h"):
+                    r[kind] = {k: r[kind][k] for k in ("mean_work_J", "sign")}
+        plot_vs_speed(out, per_speed, xi, f"work_vs_speed_xi{xi:g}.png", figures)
+        payload["per_speed"] = per_speed
+    ps.finish(out, NAME, st, payload, figures, t0)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
