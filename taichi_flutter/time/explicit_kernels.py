@@ -350,6 +350,16 @@ class ExplicitProgram:
                 prog.facc[b, n, i] = prog.facc[b, n, i] + f[off + i]
 
         @ti.func
+        def store_beam(b, e, n1, n2, f: ti.template()):
+            """Beam end forces (12) into the element buffer (gather) or the two nodes' accumulators."""
+            if ti.static(gather):
+                for i in ti.static(range(12)):
+                    prog.fbuf[b, e, i] = f[i]
+            else:
+                add_acc(b, n1, f, 0, 6)
+                add_acc(b, n2, f, 6, 6)
+
+        @ti.func
         def elements(b):
             for e in range(E):
                 n1 = prog.b_nodes[e, 0]
@@ -367,24 +377,11 @@ class ExplicitProgram:
                 EIy = prog.b_props[e, 3]
                 EIz = prog.b_props[e, 4]
                 Rr, l, Rb1, Rb2 = g_beam_frame(d, load_R(b, n1), load_R(b, n2), F0)
+                # the fast path (small local rotations) and the general one are compiled separately
                 if g_beam_fast_ok(Rb1, Rb2).min() > 0.0:
-                    g = g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, True)
-                    f = g["f"]
-                    if ti.static(gather):
-                        for i in ti.static(range(12)):
-                            prog.fbuf[b, e, i] = f[i]
-                    else:
-                        add_acc(b, n1, f, 0, 6)
-                        add_acc(b, n2, f, 6, 6)
+                    store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, True)["f"])
                 else:
-                    g = g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, False)
-                    f = g["f"]
-                    if ti.static(gather):
-                        for i in ti.static(range(12)):
-                            prog.fbuf[b, e, i] = f[i]
-                    else:
-                        add_acc(b, n1, f, 0, 6)
-                        add_acc(b, n2, f, 6, 6)
+                    store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, False)["f"])
             for t in range(T):
                 n1 = prog.t_nodes[t, 0]
                 n2 = prog.t_nodes[t, 1]
