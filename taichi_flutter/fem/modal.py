@@ -83,7 +83,10 @@ def modal_analysis(
     if shift is None:
         shift = -1e-6 * float(np.median(K.diagonal()[diagM > 0] / diagM[diagM > 0]))
     try:
-        vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM")
+        # a fixed start vector (seeded, not ones: a symmetric start would miss antisymmetric modes): the
+        # same modes, bit for bit, on every call (ARPACK's default start is random)
+        v0 = np.random.default_rng(0).standard_normal(n_free)
+        vals, vecs = spla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", v0=v0)
     except RuntimeError as exc:  # pragma: no cover - ARPACK failure
         raise SingularStiffnessError(f"{describe_mechanism(K, system)} ({exc})") from None
     order = np.argsort(vals)

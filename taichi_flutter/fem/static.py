@@ -75,7 +75,7 @@ def describe_mechanism(K: sp.csr_matrix, system: StructuralSystem, what: str = "
     Ks = 0.5 * (K + K.T)
     shift = -1e-8 * d.max()
     try:
-        vals, vecs = spla.eigsh(Ks, k=1, sigma=shift, which="LM")
+        vals, vecs = spla.eigsh(Ks, k=1, sigma=shift, which="LM", v0=np.random.default_rng(0).standard_normal(Ks.shape[0]))
         v = np.abs(vecs[:, 0])
         top = np.argsort(v)[::-1][:6]
         names = ", ".join(system.dofs.describe(i) for i in top)
