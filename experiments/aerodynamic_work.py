@@ -14,9 +14,11 @@ advanced between the deck recorder's samples), splits the deck's alpha and h int
 (``analysis.harmonics.harmonic_components``) and integrates the moment's work on each torsional component
 and the lift's work on each vertical component over consecutive periods T_n = 1/f0 and over the span
 with the nodes' tributary lengths (``analysis.work.component_work``): W_alpha_i and W_h_i of Eqs. 40-41,
-per period t_n (Fig. 30) and their mean over the periods inside the filters' valid interior. Positive =
-the wind feeds the component. ``--all-speeds`` does the same at every oscillating speed of ``--damping``
-(the mean work per component against speed).
+per period t_n (Fig. 30), and their mean over the interior periods (10 periods from each end of the
+record: the replay's lag states start at zero and the filters ring at the ends, on components 1e-4 the
+size of f0 for longer than the 5 trimmed cycles; the study's ``mean_work_J``, over every valid period,
+is kept in the JSON). Positive = the wind feeds the component. ``--all-speeds`` does the same at every
+oscillating speed of ``--damping`` (the mean work per component against speed).
 
 Accuracy: the deck is recorded at >= 12 samples per f0 cycle (5 Hz here: 27 per cycle, 5.5 per 5 f0
 cycle); the velocities are 4th-order differences of the components (``analysis.work.derivative``: error
@@ -24,7 +26,11 @@ cycle); the velocities are 4th-order differences of the components (``analysis.w
 value, so the super-harmonic works are estimates to a few per cent.
 
 JSON: per geometry the mean work per component (J per cycle over the span) and its sign, for moment on
-alpha and lift on h, the per-period series (t_n, W) plotted, and with ``--all-speeds`` the means per speed.
+alpha and lift on h, the per-period series (t_n, W) plotted, their standard deviation over the periods
+and whether each sign is resolved against that scatter (|mean| > 3 std / sqrt(n)), and with
+``--all-speeds`` the means per speed. At a settled LCO without structural damping the works on all
+components must sum to ~0 over a cycle (the drag does no work here: the RF set has no drag terms); what
+remains is the replay's error, the scale against which a sign is worth reading.
 
 Cost: ~5-10 s per case (the force replay).
 
@@ -42,6 +48,7 @@ from taichi_flutter.study import figures as fg
 
 NAME = "aerodynamic_work"
 KINDS = (("moment_on_alpha", "moment on torsion, W_alpha_i"), ("lift_on_h", "lift on vertical, W_h_i"))
+MARGIN_CYCLES = 10  # periods left out at each end of the record for the interior mean (see with_scatter)
 GEOM_LS = {"stress-stiffening": "--", "large-deformation": "-"}
 
 
@@ -51,6 +58,28 @@ def work_at(st, geom: str, U: float, xi: float) -> dict:
     e = st.entry(geom, U, xi)
     return aerodynamic_work(st.runs[geom], st.case(geom, U, xi), e["frequency"], tuple(e["window_s"]), st.rf,
                             st.model, st.deck_width, st.config.rho)
+
+
+def with_scatter(w: dict, f0: float, t_end: float) -> dict:
+    """Adds, per kind, the mean over the *interior* periods (start >= MARGIN_CYCLES periods after the
+    record's start and end <= MARGIN_CYCLES before its end: away from the lag states' start-up of the
+    replay and from the band-pass filters' end ringing, which the valid interior of
+    ``harmonic_components`` (5 cycles) does not remove from components 1e-4 the size of f0), its
+    standard deviation over those periods and whether its sign is resolved against that scatter
+    (|mean| > 3 std / sqrt(n); a statistical check only: the replay's systematic error is not in it)."""
+    for kind, _ in KINDS:
+        t = np.asarray(w[kind]["t_start_s"], dtype=float)
+        W = np.asarray(w[kind]["span_work_J"], dtype=float)
+        keep = (t >= MARGIN_CYCLES / f0) & (t + 1.0 / f0 <= t_end - MARGIN_CYCLES / f0)
+        Wi = W[:, keep]
+        n = int(keep.sum())
+        mean = Wi.mean(axis=1) if n else np.full(W.shape[0], np.nan)
+        std = Wi.std(axis=1, ddof=1) if n > 1 else np.full(W.shape[0], np.nan)
+        w[kind].update({"interior_periods": [float(t[keep][0]), float(t[keep][-1] + 1.0 / f0)] if n else None,
+                        "interior_n": n, "interior_mean_work_J": mean.tolist(),
+                        "interior_sign": np.sign(mean).astype(int).tolist(), "std_over_periods_J": std.tolist(),
+                        "sign_resolved": (np.abs(mean) > 3.0 * std / np.sqrt(max(n, 1))).tolist()})
+    return w
 
 
 def plot_fig30(out, works, U, xi, name, written):
@@ -65,15 +94,17 @@ def plot_fig30(out, works, U, xi, name, written):
                     continue
                 ax.plot(t, W[k], color=cmap(order), ls=GEOM_LS.get(g, "-"), lw=1.0, marker=".", ms=3,
                         label=f"{g}: {order} f0")
-            ax.set_title(title, fontsize=9)
+            if w[kind]["interior_periods"]:
+                ax.axvspan(*w[kind]["interior_periods"], color="0.9", zorder=0)
+            ax.set_title(title + " (grey: the periods of the mean)", fontsize=9)
     width = 0.8 / (2 * max(len(works), 1))
     for j, (g, w) in enumerate(works.items()):
         o = np.array(w["orders"], dtype=float)
         color = fg.STYLE.get(g, ("k", "x"))[0]
         for i, (kind, _) in enumerate(KINDS):
-            axes[2].bar(o - 0.4 + (2 * j + i + 0.5) * width, w[kind]["mean_work_J"], width, color=color,
+            axes[2].bar(o - 0.4 + (2 * j + i + 0.5) * width, w[kind]["interior_mean_work_J"], width, color=color,
                         alpha=1.0 if i == 0 else 0.45, label=f"{g}: {'moment on alpha' if i == 0 else 'lift on h'}")
-    axes[2].set_title("mean work per cycle over the span (sign: + = the wind feeds it)", fontsize=9)
+    axes[2].set_title("mean work per cycle over the span, interior periods (+ = the wind feeds it)", fontsize=9)
     axes[2].set_xlabel("harmonic order i (component at i f0)")
     for ax in axes[:2]:
         ax.set_xlabel("t_n (s, start of the period)")
@@ -96,7 +127,7 @@ def plot_vs_speed(out, per_speed, xi, name, written):
             continue
         u = [r["speed"] for r in rows]
         for ax, (kind, title) in zip(axes, KINDS):
-            W = np.array([r[kind]["mean_work_J"] for r in rows])
+            W = np.array([r[kind]["interior_mean_work_J"] for r in rows])
             for k, order in enumerate(rows[0]["orders"]):
                 if order == 0:
                     continue
@@ -119,11 +150,15 @@ def main(argv=None):
         ("--all-speeds", dict(action="store_true", help="also the mean work at every oscillating speed")),))
     U, xi = ps.chosen(st, args)
     figures: list = []
-    works = {g: work_at(st, g, U, xi) for g in st.geometries if st.oscillating(g, U, xi)}
+    works = {g: with_scatter(work_at(st, g, U, xi), st.entry(g, U, xi)["frequency"], float(st.runs[g].t_deck[-1]))
+             for g in st.geometries if st.oscillating(g, U, xi)}
     for g, w in works.items():
         for kind, title in KINDS:
-            print(f"U = {U:g} m/s, {g:18s} {kind:16s} mean work per cycle (J), orders {w['orders']}: "
-                  + " ".join(f"{v:+.3e}" for v in w[kind]["mean_work_J"]) + f"  signs {w[kind]['sign']}")
+            print(f"U = {U:g} m/s, {g:18s} {kind:16s} work per cycle (J), orders {w['orders']}: interior mean "
+                  + " ".join(f"{v:+.3e}" for v in w[kind]["interior_mean_work_J"])
+                  + " (std over the periods " + " ".join(f"{v:.1e}" for v in w[kind]["std_over_periods_J"])
+                  + f"; sign resolved {[int(v) for v in w[kind]['sign_resolved']]}); all valid periods "
+                  + " ".join(f"{v:+.3e}" for v in w[kind]["mean_work_J"]))
     if works:
         plot_fig30(out, works, U, xi, f"fig30_work_U{U:g}_xi{xi:g}.png", figures)
     payload = {"speed": U, "damping": xi, "units": "J per period T_n = 1/f0, integrated over the span",
@@ -133,12 +168,14 @@ def main(argv=None):
         for g in st.geometries:
             run = st.runs[g]
             speeds = [float(u) for u, d in zip(run.speeds, run.dampings) if abs(d - xi) < 1e-12]
-            per_speed[g] = [{"speed": u, **{k: v for k, v in work_at(st, g, u, xi).items()
-                                            if k in ("orders", "moment_on_alpha", "lift_on_h")}}
-                            for u in speeds if st.oscillating(g, u, xi)]
-            for r in per_speed[g]:
-                for kind in ("moment_on_alpha", "lift_on_h"):
-                    r[kind] = {k: r[kind][k] for k in ("mean_work_J", "sign")}
+            per_speed[g] = []
+            for u in speeds:
+                if not st.oscillating(g, u, xi):
+                    continue
+                w = with_scatter(work_at(st, g, u, xi), st.entry(g, u, xi)["frequency"], float(run.t_deck[-1]))
+                per_speed[g].append({"speed": u, "orders": w["orders"], **{
+                    kind: {k: w[kind][k] for k in ("interior_mean_work_J", "interior_sign", "sign_resolved",
+                                                    "std_over_periods_J", "mean_work_J")} for kind, _ in KINDS}})
         plot_vs_speed(out, per_speed, xi, f"work_vs_speed_xi{xi:g}.png", figures)
         payload["per_speed"] = per_speed
     ps.finish(out, NAME, st, payload, figures, t0)

@@ -41,8 +41,8 @@ def _case_label(kind: str, xi: float) -> str:
 def lco_amplitude(outdir, fd, td_cases, written, name="lco_amplitude.png"):
     """Stable torsional amplitude at mid-span vs wind speed: cases 1-6 (Fig. 14), one panel per damping.
 
-    Time domain: filled markers = settled by the stated criterion, open = not settled (the mean of the
-    last cycles); a short bar joined by a thin line = A_inf, the LCO the run's envelope is heading for
+    Time domain: filled markers = settled by the stated criterion, joined by a line; open = not settled
+    (the mean of the last cycles); a short bar joined by a thin line = A_inf, the LCO the run's envelope is heading for
     (``alpha_amplitude_inf_deg``; lighter where the record covers less than one attraction time)."""
     plt = _plt()
     xis = sorted({float(x) for x in fd} | {c["damping"] for cs in td_cases.values() for c in cs})
@@ -61,7 +61,7 @@ def lco_amplitude(outdir, fd, td_cases, written, name="lco_amplitude.png"):
             u = np.array([c["speed"] for c in sel])
             a = np.array([c["alpha_amplitude_deg"] for c in sel])
             ok = np.array([bool(c.get("settled")) for c in sel])
-            ax.plot(u, a, color=color, lw=0.8, label=_case_label(geom, xi))
+            ax.plot(u[ok], a[ok], color=color, lw=0.8, label=_case_label(geom, xi))  # line: settled cases
             ax.plot(u[ok], a[ok], marker, color=color, ls="none")
             ax.plot(u[~ok], a[~ok], marker, color=color, mfc="white", ls="none")
             for c, ui, ai in zip(sel, u, a):
