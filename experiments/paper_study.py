@@ -280,7 +280,9 @@ def load_or_run(study_dir=None, quick: bool = False, *, allow_run: bool = True, 
             raise SystemExit(f"{why}; not running the study (--no-run)")
         log(f"{why}: running the study into {study_dir} (results files that match are reused)")
         run_study(config, study_dir)  # config.reuse: matching results files are read back
-        return load_or_run(study_dir, quick, allow_run=False, log=log)
+        st = load_or_run(study_dir, quick, allow_run=False, log=log)
+        st.ran, st.seconds = True, time.perf_counter() - t0
+        return st
     summary = json.loads(path.read_text())
     if any(v["mid_span"] or v["deck"] for r in repeated.values() for v in r.values()):
         log("note: repeated samples dropped from the records (study.time_cases records each progress chunk's end "
