@@ -38,12 +38,17 @@ def _case_label(kind: str, xi: float) -> str:
         + f"xi = {100 * xi:g} %"
 
 
+#: least record length / attraction time for which :func:`lco_amplitude` draws A_inf
+A_INF_MIN_COVERED = 0.1
+
+
 def lco_amplitude(outdir, fd, td_cases, written, name="lco_amplitude.png"):
     """Stable torsional amplitude at mid-span vs wind speed: cases 1-6 (Fig. 14), one panel per damping.
 
     Time domain: filled markers = settled by the stated criterion, joined by a line; open = not settled
     (the mean of the last cycles); a short bar joined by a thin line = A_inf, the LCO the run's envelope is heading for
-    (``alpha_amplitude_inf_deg``; lighter where the record covers less than one attraction time)."""
+    (``alpha_amplitude_inf_deg``; lighter where the record covers less than one attraction time, not drawn
+    below :data:`A_INF_MIN_COVERED` of it)."""
     plt = _plt()
     xis = sorted({float(x) for x in fd} | {c["damping"] for cs in td_cases.values() for c in cs})
     fig, axes = plt.subplots(1, len(xis), figsize=(6.2 * len(xis), 4.6), sharey=True, squeeze=False)
@@ -65,15 +70,16 @@ def lco_amplitude(outdir, fd, td_cases, written, name="lco_amplitude.png"):
             ax.plot(u[ok], a[ok], marker, color=color, ls="none")
             ax.plot(u[~ok], a[~ok], marker, color=color, mfc="white", ls="none")
             for c, ui, ai in zip(sel, u, a):
-                ainf = c.get("alpha_amplitude_inf_deg")
-                if ainf is None or not c.get("oscillating"):
-                    continue
-                light = not (c.get("extrapolation_covered", 0.0) >= 1.0)
+                ainf, cov = c.get("alpha_amplitude_inf_deg"), c.get("extrapolation_covered")
+                if ainf is None or not c.get("oscillating") or not (cov is not None and cov >= A_INF_MIN_COVERED):
+                    continue  # a record of < 0.1 tau (a growing run, or far from its LCO): the fit says nothing
+                light = not (cov >= 1.0)
                 ax.plot([ui, ui], [ai, ainf], color=color, lw=0.6, alpha=0.4 if light else 0.9)
                 ax.plot([ui], [ainf], "_", color=color, ms=9, mew=1.5, alpha=0.4 if light else 1.0)
         ax.plot([], [], "o", color="0.4", label="time domain: settled")
         ax.plot([], [], "o", color="0.4", mfc="white", label="time domain: not settled")
-        ax.plot([], [], "_", color="0.4", ms=9, mew=1.5, label="A_inf (light: record < 1 attraction time)")
+        ax.plot([], [], "_", color="0.4", ms=9, mew=1.5, label="A_inf (light: record < 1 attraction time tau; "
+                f"none: < {A_INF_MIN_COVERED:g} tau)")
         ax.set_title(f"xi = {100 * xi:g} %")
         ax.set_xlabel("wind speed U (m/s)")
         ax.grid(alpha=0.3)
