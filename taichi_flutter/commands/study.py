@@ -8,14 +8,19 @@ explicit run per geometry (stress stiffening, large deformation) with every spee
 cases, self-excited forces with a live amplitude tracker, each speed started in the frequency-domain LCO's
 flutter-branch motion (``--start perturbation``: from a small perturbation in T-S-1). Then the
 analysis (stable amplitudes, means, spans, spectra, harmonics, aerodynamic work) and OUTDIR/ with
-summary.json, report.md, figures (PNG) and results_<geometry>.h5. ``--quick``: three speeds of the list and
-60 s per case (a smoke run of a few minutes on 2 cores). The expected run time is printed first.
+summary.json, report.md, figures (PNG) and results_<geometry>.h5. ``--quick``: three speeds of the list,
+100 s per case, xi = 0 only (cases 1, 3, 4: a smoke run of a few minutes on 2 cores; the damped batches
+have a 5x smaller step). The expected run time is printed first.
 Details: ``docs/study.md``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+#: simulated time per case of --quick (s): the harmonic components need 5 trimmed cycles at each end plus
+#: the stable window (paper_1650m: 0.18 Hz, 100 s = 18 cycles)
+QUICK_DURATION = 100.0
 
 
 def register(sub):
@@ -27,9 +32,12 @@ def register(sub):
     src.add_argument("--rf", help="RF model (.toml)")
     p.add_argument("--speeds", required=True, help="wind speeds start:stop:step or a comma list (m/s)")
     p.add_argument("-o", "--out", required=True, help="output directory")
-    p.add_argument("--quick", action="store_true", help="three of the speeds, 60 s per case")
-    p.add_argument("--duration", type=float, default=None, help="simulated time per case (s; default 600, quick 60)")
-    p.add_argument("--dampings", default="0,0.003", help="structural damping ratios (comma list; default 0,0.003)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a smoke run: three of the speeds, {QUICK_DURATION:g} s per case, xi = 0 only (unless --dampings)")
+    p.add_argument("--duration", type=float, default=None,
+                   help=f"simulated time per case (s; default 600, quick {QUICK_DURATION:g})")
+    p.add_argument("--dampings", default=None,
+                   help="structural damping ratios (comma list; default 0,0.003; quick: 0)")
     p.add_argument("--geometries", default="stress-stiffening,large-deformation",
                    help="time-domain geometries (comma list)")
     p.add_argument("--rayleigh-modes", default="V-S-1,T-S-1", help="the two Rayleigh modes (labels)")
@@ -61,11 +69,12 @@ def run(args) -> int:
     speeds = parse_range(args.speeds, "--speeds")
     if args.quick and len(speeds) > 3:
         speeds = speeds[np.unique(np.round(np.linspace(0, len(speeds) - 1, 3)).astype(int))]
-    duration = args.duration if args.duration is not None else (60.0 if args.quick else 600.0)
+    duration = args.duration if args.duration is not None else (QUICK_DURATION if args.quick else 600.0)
+    dampings_arg = args.dampings if args.dampings is not None else ("0" if args.quick else "0,0.003")
     try:
-        dampings = tuple(float(v) for v in args.dampings.split(","))
+        dampings = tuple(float(v) for v in dampings_arg.split(","))
     except ValueError:
-        raise UserError(f"--dampings {args.dampings!r}: give a comma list of damping ratios, e.g. 0,0.003") from None
+        raise UserError(f"--dampings {dampings_arg!r}: give a comma list of damping ratios, e.g. 0,0.003") from None
     rmodes = tuple(m.strip() for m in args.rayleigh_modes.split(","))
     start, _, factor = args.start.partition(":")
     try:

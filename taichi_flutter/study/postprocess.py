@@ -8,7 +8,7 @@ import numpy as np
 
 from taichi_flutter.aero.timedomain import TimeDomainRF
 from taichi_flutter.analysis.amplitude import lco_extrapolation, stable_amplitude
-from taichi_flutter.analysis.harmonics import harmonic_components
+from taichi_flutter.analysis.harmonics import DEFAULT_TRIM_CYCLES, harmonic_components
 from taichi_flutter.analysis.spectra import fundamental_frequency, stft_amplitude
 from taichi_flutter.analysis.work import component_work, derivative
 from taichi_flutter.model.deck import deck_arc_length, tributary_lengths
@@ -20,6 +20,20 @@ ORDERS = (0, 1, 2, 3, 4, 5)
 def _settle_cycles(duration: float, f0: float) -> int:
     """Cycles of the stable-stage window: 20 (the analysis default) or a third of the record if shorter."""
     return int(max(3, min(20, np.floor(duration * f0 / 3.0))))
+
+
+def harmonic_window(t_end: float, f0: float, window, trim_cycles: float = DEFAULT_TRIM_CYCLES):
+    """The stable-stage ``window`` (s) moved inside the harmonic filters' valid interior (``trim_cycles``
+    fundamental cycles from each end of a record of ``t_end`` s; analysis.harmonics): shifted back, its
+    length kept, where it reaches into the trimmed end (always, for a window that ends with the record),
+    clipped at the start; None when the interior is shorter than one cycle (a record under ~11 cycles)."""
+    lo, hi = trim_cycles / f0, t_end - trim_cycles / f0
+    if hi - lo < 1.0 / f0:
+        return None
+    w0, w1 = float(window[0]), float(window[1])
+    if w1 > hi:
+        w0, w1 = w0 - (w1 - hi), hi
+    return (max(w0, lo), w1)
 
 
 def analyse_run(run, config, rf) -> dict:
@@ -57,11 +71,16 @@ def analyse_run(run, config, rf) -> dict:
                 ex = lco_extrapolation(env.t_center, env.amplitude)
                 entry.update({"alpha_amplitude_inf_deg": float(np.rad2deg(ex.amplitude)),
                               "attraction_time_s": ex.tau, "extrapolation_covered": ex.covered,
-                              "extrapolation_residual_deg": float(np.rad2deg(ex.residual))})
+                              "extrapolation_residual_deg": float(np.rad2deg(ex.residual)),
+                              # the record covers at least one attraction time and heads for an LCO (> 0)
+                              "extrapolation_reliable": bool(ex.covered >= 1.0 and ex.amplitude > 0)})
             except ValueError:
                 pass
-            win = (float(sa.window[0]), float(sa.window[1]))
+            win = harmonic_window(float(run.t_mid[-1]), f0, sa.window)
+            entry["harmonic_window_s"] = None if win is None else [win[0], win[1]]
             for name, x in (("alpha", alpha), ("h", h)):
+                if win is None:  # too short for the band-pass filters' trimmed ends: no harmonics
+                    continue
                 hc = harmonic_components(x, fs_mid, f0, ORDERS, window=win)
                 entry[f"{name}_harmonics"] = {"orders": list(ORDERS), "amplitude": hc.amplitude.tolist(),
                                               "reconstruction_error": float(hc.reconstruction_error)}

@@ -44,7 +44,7 @@ def claims(summary: dict) -> list[str]:
             if rows:
                 rel = [(a - b) / b for _, a, b in rows]
                 out.append(f"xi = {100 * xi:g} %, {geom}, settled cases: time-domain stable amplitude differs from the "
-                           f"frequency domain by {100 * min(rel):+.1f} % to {100 * max(rel):+.1f} % over "
+                           f"frequency domain by {100 * min(rel):+.2f} % to {100 * max(rel):+.2f} % over "
                            f"{rows[0][0]:g}-{rows[-1][0]:g} m/s ({len(rows)} speeds).")
     if "stress-stiffening" in td and "large-deformation" in td:
         ss = {(c["speed"], c["damping"]): c for c in td["stress-stiffening"] if "alpha_amplitude_deg" in c}
@@ -59,9 +59,10 @@ def claims(summary: dict) -> list[str]:
                        f"{max(up):+.3g} m (positive = uplift); stress stiffening: "
                        f"{min(ss[k]['h_mean_m'] for k in both):+.3g} to {max(ss[k]['h_mean_m'] for k in both):+.3g} m.")
     for geom, w in summary.get("work", {}).items():
-        m = w["moment_on_alpha"]["sign"]
-        out.append(f"{geom}, U = {w['speed']:g} m/s: sign of the moment's work on torsional components "
-                   f"0..5: {m} (+1 = the wind feeds the component).")
+        kj = lambda v: "[" + ", ".join(f"{x / 1e3:+.3g}" for x in v) + "]"  # noqa: E731
+        out.append(f"{geom}, U = {w['speed']:g} m/s, aerodynamic work per cycle on the components 0..5 f0 "
+                   f"(kJ, + = the wind feeds it): moment on torsion {kj(w['moment_on_alpha']['mean_work_J'])}, "
+                   f"lift on vertical {kj(w['lift_on_h']['mean_work_J'])} (at an undamped LCO all works sum to ~0).")
     return out
 
 
@@ -80,7 +81,8 @@ def write_report(path, summary: dict, figures: list) -> None:
                      f"{_fmt(v['critical_frequency'], '{:.4f}')} |")
     lines += ["", "## Time domain (cases 3-6): mid-span stable stage", "",
               "alpha amp: mean of the last cycles' amplitudes; A_inf: the LCO their envelope is heading for "
-              "(fit A_inf + b exp(-t/tau), analysis.amplitude.lco_extrapolation), tau its attraction time.", "",
+              "(fit A_inf + b exp(-t/tau), analysis.amplitude.lco_extrapolation), tau its attraction time; A_inf is "
+              "shown where the record covers at least one tau.", "",
               "| geometry | xi (%) | U (m/s) | alpha amp (deg) | A_inf (deg) | tau (s) | drift (%/cycle) | h amp (m) "
               "| h mean (m) | f0 (Hz) | settled |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -90,8 +92,9 @@ def write_report(path, summary: dict, figures: list) -> None:
                 lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | unstable | | | | | | | |")
                 continue
             drift = c.get("drift_per_cycle")
+            a_inf = c.get("alpha_amplitude_inf_deg") if c.get("extrapolation_reliable") else None
             lines.append(f"| {geom} | {100 * c['damping']:g} | {c['speed']:g} | "
-                         f"{_fmt(c.get('alpha_amplitude_deg'), '{:.4g}')} | {_fmt(c.get('alpha_amplitude_inf_deg'), '{:.4g}')} "
+                         f"{_fmt(c.get('alpha_amplitude_deg'), '{:.4g}')} | {_fmt(a_inf, '{:.4g}')} "
                          f"| {_fmt(c.get('attraction_time_s'), '{:.0f}')} | "
                          f"{_fmt(None if drift is None else 100 * drift, '{:+.3f}')} | {_fmt(c.get('h_amplitude_m'))} | "
                          f"{_fmt(c.get('h_mean_m'))} | {_fmt(c.get('frequency'), '{:.4f}')} | {c.get('settled')} |")

@@ -149,11 +149,16 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         c = analyses[geom]["cases"][case]
         if c.get("oscillating"):
             specs[geom] = (*spectrogram(run, case, c["frequency"]), c["frequency"])
+        if c.get("oscillating") and c.get("harmonic_window_s"):
             harm[geom] = c
-            summary["work"][geom] = aerodynamic_work(run, case, c["frequency"], tuple(c["window_s"]), rf, model,
+            summary["work"][geom] = aerodynamic_work(run, case, c["frequency"], tuple(c["harmonic_window_s"]), rf, model,
                                                      B, config.rho)
+        elif c.get("oscillating"):
+            summary["warnings"].append(f"{geom}, U = {c['speed']:g} m/s: the record is too short for the harmonic "
+                                       "components (5 trimmed cycles at each end): no harmonics or work")
     if specs:
         fg.spectrograms(out, specs, written)
+    if harm:
         fg.harmonics_and_work(out, harm, summary["work"], written)
     summary["wall_s"] = time.perf_counter() - t_start
     summary["figures"] = written
