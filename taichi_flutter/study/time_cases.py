@@ -232,7 +232,7 @@ def load_time_run(path, model, config, geometry: str, damping: float) -> TimeRun
             and a.get("start_factor", 1.0) == config.start_factor)
     if not same:
         return None
-    mid_rec, deck_rec = res.recorders["mid_span"], res.recorders["deck"]
+    mid_rec, deck_rec = (_unique_samples(res.recorders[k]) for k in ("mid_span", "deck"))
     C = len(speeds)
     deck_nodes = np.asarray(deck_rec.node_index[::len(RECORDED_DOFS)], dtype=np.int64)
     mid = int(mid_rec.node_index[0])
@@ -262,3 +262,14 @@ def load_time_run(path, model, config, geometry: str, damping: float) -> TimeRun
                    float(a.get("case_steps_per_s", 0.0)), str(a.get("memory_report", "")), [mid_rec, deck_rec],
                    (np.asarray(cs["rayleigh_alpha"], float), np.asarray(cs["rayleigh_beta"], float)),
                    [str(k) for k in cs["start"]], np.asarray(cs["start_amplitude"], float))
+
+
+def _unique_samples(rec):
+    """A recorder's history without repeated samples: files written before the explicit solver stopped
+    recording the end state of one ``run()`` call again at the start of the next hold ~49 copies per
+    record (same time, same data), which shift every later sample in an analysis that takes the sampling
+    interval from ``t[1] - t[0]`` (300 s at 5 Hz: 3 %)."""
+    from dataclasses import replace
+
+    keep = np.concatenate([[True], np.diff(rec.t) > 0])
+    return rec if keep.all() else replace(rec, t=rec.t[keep], data=rec.data[:, keep])

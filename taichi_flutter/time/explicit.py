@@ -695,6 +695,9 @@ class ExplicitSolver:
             for rec in self.recorders:
                 steps = np.arange(step0, step0 + k + (1 if last else 0))
                 steps = steps[steps % rec.every == 0]
+                if len(steps) and steps[0] == step0 and rec._t and len(rec._t[-1]) \
+                        and abs(rec._t[-1][-1] - self._t) < 0.5 * dt:
+                    steps = steps[1:]  # the previous run() call ended with this step's sample: not twice
                 if len(steps):
                     buf = cases_from_lanes(rec._buf.to_numpy(), self.n_cases)
                     idx = (steps - step0) // rec.every

@@ -115,6 +115,11 @@ def test_small_suspension_does_not_drift():
     res = solver.run(10_000, "auto")
     deck = res.recorders[0].data[0]
     assert np.abs(deck - deck[0]).max() < 1e-6
+    # a second run() call goes on from the last sample without recording it again (the samples stay
+    # uniform: a repeated one shifts every later sample's time in an analysis that takes dt from t[1] - t[0])
+    solver.run(1_000, "auto")
+    t = res.recorders[0].t
+    assert len(t) == 23 and np.allclose(np.diff(t), t[1] - t[0], rtol=1e-9, atol=0.0)
 
 
 def test_case_alone_equals_case_in_batch(cable_model):
