@@ -10,8 +10,8 @@ Reads the paper's study (``paper_study.load_or_run``: runs it only if the direct
 plots, per damping ratio, the frequency domain's stable LCO amplitude at x_max (cases 1-2: the full-mode
 nonlinear branch of T-S-1, RF back-calculated FDs) and the time domain's stable amplitude at mid-span
 (cases 3-6: mean of the last cycles' half peak-to-peak, ``analysis.amplitude.stable_amplitude``,
-recomputed by ``study.postprocess.analyse_run`` from the records without their repeated samples, see
-``paper_study.drop_repeated_samples``; the JSON also gives summary.json's values) with
+recomputed by ``study.postprocess.analyse_run`` from the records (``PaperStudy.time_domain``; the JSON
+also gives summary.json's values, which for studies run before the repeated-sample fix differ) with
 its settled flag (filled = every cycle of the window within 1 % of their mean; open = not settled) and
 A_inf, the LCO amplitude its cycle envelope is heading for (``alpha_amplitude_inf_deg``: fit
 ``A_inf + b exp(-t/tau)``, ``analysis.amplitude.lco_extrapolation``; drawn light where the record is
@@ -57,7 +57,7 @@ def table(st) -> list:
                          "vs_fd_percent": None if a is None or not a_fd else 100.0 * (a / a_fd - 1.0),
                          "a_inf_vs_fd_percent": None if e.get("alpha_amplitude_inf_deg") is None or not a_fd
                          else 100.0 * (e["alpha_amplitude_inf_deg"] / a_fd - 1.0),
-                         # as summary.json has them (from the records with repeated samples, if any)
+                         # as summary.json has them (the analysis of the code that ran the study)
                          "summary_alpha_amplitude_deg": stored.get("alpha_amplitude_deg"),
                          "summary_alpha_amplitude_inf_deg": stored.get("alpha_amplitude_inf_deg"),
                          "summary_frequency_hz": stored.get("frequency"), "summary_settled": stored.get("settled")})

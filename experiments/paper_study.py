@@ -101,7 +101,6 @@ class PaperStudy:
     rf: object
     ran: bool
     seconds: float
-    repeated_samples: dict = field(default_factory=dict)  # {geometry: {"xi=..": {"mid_span": n, "deck": n}}}
     _analyses: dict = field(default_factory=dict, repr=False)
     _fd_spans: dict = field(default_factory=dict, repr=False)
 
@@ -129,7 +128,9 @@ class PaperStudy:
     @property
     def time_domain(self) -> dict:
         """{geometry: per-case entries} as the summary's ``time_domain``, recomputed from the loaded records
-        (``analyse_run``; they differ from summary.json where repeated samples were dropped)."""
+        (``analyse_run``, seconds): the analysis of the code at hand. Studies written before the explicit
+        solver stopped recording repeated samples (2026-12-14) have a summary.json whose f0 reads 0.3 % low
+        and whose deck-based numbers are off; ``load_time_run`` drops those repeats, so these are right."""
         return {g: self.analysis(g)["cases"] for g in self.geometries}
 
     def entry(self, geometry: str, speed: float, damping: float = 0.0) -> dict | None:
@@ -192,27 +193,6 @@ class PaperStudy:
         return lco_spans(fd[damping])
 
 
-def drop_repeated_samples(run):
-    """``run`` without the samples recorded twice at the same time (returns (run, n_mid, n_deck) dropped).
-
-    ``study.time_cases.time_case`` advances the solver in ~50 ``ExplicitSolver.run`` calls (for its
-    progress line); each call records its end state and the next call records the same state again at
-    its start, so ~49 samples per record are repeated (same time, same data). Every analysis takes the
-    sampling interval from ``t[1] - t[0]``, so a repeat shifts every later sample by one interval: on a
-    300 s record at 5 Hz (the deck) 3 % of the time axis, f0 read 3 % low and harmonic bands and work
-    windows misplaced; 0.3 % on the mid-span recorder (50 Hz). Dropping the repeats restores the uniform
-    record exactly (they are copies); a record without repeats is returned unchanged."""
-    from dataclasses import replace
-
-    keep_mid = np.concatenate([[True], np.diff(run.t_mid) > 0])
-    keep_deck = np.concatenate([[True], np.diff(run.t_deck) > 0])
-    n_mid, n_deck = int((~keep_mid).sum()), int((~keep_deck).sum())
-    if n_mid == 0 and n_deck == 0:
-        return run, 0, 0
-    return (replace(run, t_mid=run.t_mid[keep_mid], mid=run.mid[:, keep_mid], t_deck=run.t_deck[keep_deck],
-                    deck=run.deck[:, keep_deck]), n_mid, n_deck)
-
-
 def _key(table: dict, damping: float) -> str:
     for k in table:
         if abs(float(k) - damping) < 1e-12:
@@ -263,7 +243,7 @@ def load_or_run(study_dir=None, quick: bool = False, *, allow_run: bool = True, 
             why = f"{path} was written with another configuration ({'; '.join(diff)})"
     model = load_model(config.model_path)
     rf = load_rf(config.aero_path, log)
-    runs, repeated = {}, {}
+    runs = {}
     if why is None:
         for geom in config.geometries:
             batches = [load_time_run(batch_path(study_dir, geom, xi), model, config, geom, xi)
@@ -271,9 +251,7 @@ def load_or_run(study_dir=None, quick: bool = False, *, allow_run: bool = True, 
             if any(b is None for b in batches):
                 why = f"a results file of {geom} in {study_dir} is missing or does not match the configuration"
                 break
-            fixed = [drop_repeated_samples(b) for b in batches]
-            repeated[geom] = {f"xi={xi:g}": {"mid_span": f[1], "deck": f[2]} for xi, f in zip(config.dampings, fixed)}
-            runs[geom] = merge_runs([f[0] for f in fixed])
+            runs[geom] = merge_runs(batches)
     ran = why is not None
     if ran:
         if not allow_run:
@@ -284,12 +262,7 @@ def load_or_run(study_dir=None, quick: bool = False, *, allow_run: bool = True, 
         st.ran, st.seconds = True, time.perf_counter() - t0
         return st
     summary = json.loads(path.read_text())
-    if any(v["mid_span"] or v["deck"] for r in repeated.values() for v in r.values()):
-        log("note: repeated samples dropped from the records (study.time_cases records each progress chunk's end "
-            "twice): " + "; ".join(f"{g} {k}: {v['mid_span']} mid-span, {v['deck']} deck" for g, r in repeated.items()
-                                    for k, v in r.items()) + ". The time-domain numbers are recomputed from the "
-            "uniform records (analyse_run), not read from summary.json")
-    return PaperStudy(study_dir, config, summary, runs, model, rf, ran, time.perf_counter() - t0, repeated)
+    return PaperStudy(study_dir, config, summary, runs, model, rf, ran, time.perf_counter() - t0)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -336,7 +309,7 @@ def finish(out: Path, name: str, st: PaperStudy, payload: dict, figures: list, t
     from taichi_flutter.commands._common import write_json
 
     summary = {"experiment": name, "study_dir": str(st.study_dir), "study_config": st.summary["config"],
-               "study_ran": st.ran, "load_s": st.seconds, "repeated_samples_dropped": st.repeated_samples,
+               "study_ran": st.ran, "load_s": st.seconds,
                **payload, "figures": figures,
                "wall_s": time.perf_counter() - t0}
     write_json(out / f"{name}.json", summary)

@@ -12,30 +12,6 @@ sys.path.insert(0, str(ROOT / "experiments"))
 import paper_study as ps  # noqa: E402
 
 
-@dataclass
-class _Run:  # the TimeRun fields drop_repeated_samples touches
-    t_mid: np.ndarray
-    mid: np.ndarray
-    t_deck: np.ndarray
-    deck: np.ndarray
-
-
-def test_drop_repeated_samples_restores_the_uniform_record():
-    t = np.arange(0.0, 10.0 + 1e-9, 0.1)
-    x = np.sin(2 * np.pi * 0.3 * t)
-    rep = np.sort(np.r_[0, 25, 50, 75])  # a chunked run records these samples twice
-    idx = np.sort(np.r_[np.arange(t.size), rep])
-    t_rep, x_rep = t[idx], x[idx]
-    run = _Run(t_rep, x_rep[None, :, None], t_rep[::2], x_rep[None, ::2, None, None])
-    fixed, n_mid, n_deck = ps.drop_repeated_samples(run)
-    assert n_mid == 4 and n_deck == int(np.sum(np.diff(t_rep[::2]) == 0))
-    np.testing.assert_array_equal(fixed.t_mid, t)
-    np.testing.assert_array_equal(fixed.mid[0, :, 0], x)
-    assert np.all(np.diff(fixed.t_deck) > 0)
-    same, n0, n1 = ps.drop_repeated_samples(fixed)
-    assert same is fixed and n0 == n1 == 0
-
-
 def test_config_differences_names_what_differs():
     cfg = ps.paper_config()
     stored = cfg.to_json()
