@@ -62,7 +62,10 @@ def claims(summary: dict) -> list[str]:
         kj = lambda v: "[" + ", ".join(f"{x / 1e3:+.3g}" for x in v) + "]"  # noqa: E731
         out.append(f"{geom}, U = {w['speed']:g} m/s, aerodynamic work per cycle on the components 0..5 f0 "
                    f"(kJ, + = the wind feeds it): moment on torsion {kj(w['moment_on_alpha']['mean_work_J'])}, "
-                   f"lift on vertical {kj(w['lift_on_h']['mean_work_J'])} (at an undamped LCO all works sum to ~0).")
+                   f"lift on vertical {kj(w['lift_on_h']['mean_work_J'])}; their sum "
+                   f"{(sum(w['moment_on_alpha']['mean_work_J']) + sum(w['lift_on_h']['mean_work_J'])) / 1e3:+.3g} kJ "
+                   "(at an undamped settled LCO the wind's net work is zero, drag on the lateral motion aside: the sum "
+                   "measures the error of forces replayed from the deck record).")
     return out
 
 

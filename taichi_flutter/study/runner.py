@@ -136,7 +136,11 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     fd_tables = {xi: lco_table(v) for xi, v in fd.items()}
     fg.lco_amplitude(out, fd_tables, summary["time_domain"], written)
     first = next(iter(runs.values()))
-    case = int(np.argmin(np.abs(first.speeds - config.work_speed) + 1e3 * (first.dampings != config.dampings[0])))
+    case = detail_case(first, analyses, config)
+    summary["detail_speed"] = float(first.speeds[case])
+    if abs(first.speeds[case] - config.work_speed) > 1e-9:
+        summary["warnings"].append(f"the detail figures and the aerodynamic work are at {first.speeds[case]:g} m/s, "
+                                   f"the highest speed settled in every geometry, not at {config.work_speed:g} m/s")
     fg.time_histories(out, runs, case, written)
     x = fd[config.dampings[0]]["problem"].deck.x
     fd_span = None
@@ -168,6 +172,21 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     write_json(out / "summary.json", summary)
     write_report(out / "report.md", summary, written)
     return json.loads((out / "summary.json").read_text())
+
+
+def detail_case(run, analyses: dict, config) -> int:
+    """Case of the one-speed figures and the aerodynamic work: ``config.work_speed`` at the first damping,
+    or, when a geometry has not settled there (e.g. large deformation growing past the RF range), the
+    highest speed of that damping settled and oscillating in every geometry."""
+    xi0 = config.dampings[0]
+    cand = [c for c in range(len(run.speeds)) if run.dampings[c] == xi0]
+    ok = [c for c in cand if all(a["cases"][c].get("settled") and a["cases"][c].get("oscillating")
+                                 for a in analyses.values())]
+    want = min(cand, key=lambda c: abs(run.speeds[c] - config.work_speed))
+    if want in ok or not ok:
+        return int(want)
+    below = [c for c in ok if run.speeds[c] <= config.work_speed]
+    return int(max(below or ok, key=lambda c: run.speeds[c]))
 
 
 def lco_spans(fd_case: dict) -> list[dict]:
