@@ -61,7 +61,7 @@ PAPER_FIG12 = {"dt_s": [0.06, 0.02, 0.01, 0.005], "amplitude_deg": [3.7, 4.6, 4.
 
 
 # ------------------------------------------------------------------------------------------------------
-# schemes and their closed-form numerical damping
+# schemes (their closed-form numerical damping: taichi_flutter.time.algorithmic_damping)
 # ------------------------------------------------------------------------------------------------------
 def make_scheme(name: str):
     """``newmark`` (average acceleration), ``ansys`` (Newmark gamma = 0.505, beta = 0.2525: ANSYS's
@@ -79,32 +79,6 @@ def make_scheme(name: str):
     if key in ("generalized-alpha", "genalpha"):
         return generalized_alpha(float(arg or 0.8))
     raise SystemExit(f"--scheme {name!r}: use newmark, ansys, hht:ALPHA or generalized-alpha:RHO")
-
-
-def characteristic_roots(scheme, Omega: float) -> np.ndarray:
-    """Roots z of the scheme's characteristic polynomial on ``x'' + omega^2 x = 0`` with Omega = omega h
-    (the solver's equations ``(1-am) a1 + am a0 + (1-af) k x1 + af k x0 = 0`` with the Newmark relations;
-    the same closed form tests/time/test_implicit.py checks the solver against)."""
-    am, af, g, b = scheme.alpha_m, scheme.alpha_f, scheme.gamma, scheme.beta
-    P = np.polynomial.Polynomial
-    z = P([0.0, 1.0])
-    poly = (z - 1) ** 2 * ((1 - am) * z + am) + Omega**2 * ((1 - af) * z + af) * (
-        (1 - g) + g * z + (z - 1) * ((0.5 - b) + b * z))
-    return poly.roots()
-
-
-def numerical_damping(scheme, Omega: float) -> dict:
-    """Spectral radius, algorithmic damping ratio ``-ln(rho)/Omega_bar`` and period elongation
-    ``Omega/Omega_bar - 1`` of the principal roots ``rho exp(+-i Omega_bar)``."""
-    lam = characteristic_roots(scheme, Omega)
-    cplx = lam[np.imag(lam) > 1e-14]
-    if len(cplx) == 0:
-        return {"spectral_radius": float(np.abs(lam).max()), "damping_ratio": float("nan"),
-                "period_elongation": float("nan")}
-    p = cplx[np.argmax(np.abs(cplx))]
-    rho, wbar = abs(p), abs(np.angle(p))
-    return {"spectral_radius": float(rho), "damping_ratio": float(-math.log(rho) / wbar),
-            "period_elongation": float(Omega / wbar - 1.0)}
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -281,37 +255,14 @@ def _run_case(cfg: dict, kind: str, dt_case) -> dict:
 # ------------------------------------------------------------------------------------------------------
 # analysis
 # ------------------------------------------------------------------------------------------------------
-def cycles(t, x):
-    """(t_mid, amplitude) of every full cycle between successive up-crossings of the mean: half the
-    peak-to-peak, extrema refined by a parabola through the sample and its neighbours."""
-    from taichi_flutter.analysis.amplitude import upcrossing_times
-
-    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
-    dt = float(np.median(np.diff(t)))
-    up = t[0] + upcrossing_times(x, 1.0 / dt)
-    xm = x - x.mean()
-
-    def extreme(sel, sign):
-        k = np.flatnonzero(sel)[np.argmax(sign * xm[sel])]
-        y0, y1, y2 = xm[k - 1], xm[k], xm[k + 1]
-        den = y0 - 2 * y1 + y2
-        return y1 - 0.125 * (y0 - y2) ** 2 / den if den != 0 else y1
-
-    amps = []
-    for a, b in zip(up[:-1], up[1:]):
-        sel = (t > a) & (t < b)
-        sel[[0, -1]] = False
-        amps.append(0.5 * (extreme(sel, 1.0) - extreme(sel, -1.0)))
-    return 0.5 * (up[:-1] + up[1:]), np.array(amps), up
-
-
 def analyse(run: dict, tau_fd: float, n_cycles: int) -> dict:
     """Envelope, stable amplitude of the last ``n_cycles`` cycles, and the LCO amplitude A_inf of
     ``A(t) = A_inf + b exp(-t/tau)`` fitted after the first 2 cycles: with tau the frequency domain's
-    attraction time (linear least squares, the estimate used in the table) and with tau free."""
-    from scipy.optimize import curve_fit
+    attraction time (linear least squares, the estimate used in the table) and with tau free
+    (analysis.amplitude.lco_extrapolation)."""
+    from taichi_flutter.analysis.amplitude import lco_extrapolation, upcrossing_cycles
 
-    tm, a, up = cycles(run["t"], run["rx"])
+    tm, a, up = upcrossing_cycles(run["t"], run["rx"])
     a = np.rad2deg(a)
     if len(a) == 0:  # shorter than a cycle (smoke runs): half the peak-to-peak of the record
         x = np.rad2deg(np.asarray(run["rx"]))
@@ -325,24 +276,15 @@ def analyse(run: dict, tau_fd: float, n_cycles: int) -> dict:
            "amplitude_end_deg": float(a[-m:].mean()), "end_cycles": int(m),
            "amplitude_end_variation": float(np.abs(a[-m:] - a[-m:].mean()).max() / a[-m:].mean()),
            "amplitude_start_deg": float(a[0])}
-    ts, av = tm[2:], a[2:]
     out.update({"amplitude_inf_deg": None, "fit_residual_deg": None, "amplitude_inf_free_tau_deg": None,
                 "tau_free_s": None})
-    if len(av) >= 4 and np.isfinite(tau_fd):
-        G = np.stack([np.ones_like(ts), np.exp(-(ts - ts[0]) / tau_fd)], axis=1)
-        coef, *_ = np.linalg.lstsq(G, av, rcond=None)
-        out.update({"amplitude_inf_deg": float(coef[0]), "fit_residual_deg": float(np.abs(G @ coef - av).max())})
-    if len(av) >= 6:
-        def model(tt, ainf, b, tau):
-            return ainf + b * np.exp(-(tt - ts[0]) / tau)
-
-        try:
-            p, _ = curve_fit(model, ts, av, p0=[av[-1], av[0] - av[-1], max(tau_fd if np.isfinite(tau_fd) else
-                                                                             ts[-1] / 3, 1.0)], maxfev=20000)
-            if p[2] > 0:
-                out.update({"amplitude_inf_free_tau_deg": float(p[0]), "tau_free_s": float(p[2])})
-        except RuntimeError:
-            pass
+    if len(a) - 2 >= 4 and np.isfinite(tau_fd):
+        ex = lco_extrapolation(tm, a, tau=tau_fd, skip=2)
+        out.update({"amplitude_inf_deg": ex.amplitude, "fit_residual_deg": ex.residual})
+    if len(a) - 2 >= 6:
+        ex = lco_extrapolation(tm, a, skip=2)
+        if np.isfinite(ex.tau):
+            out.update({"amplitude_inf_free_tau_deg": ex.amplitude, "tau_free_s": ex.tau})
     return out
 
 
@@ -536,6 +478,8 @@ RUN_META = ("steps", "wall_s", "build_s", "ms_per_step", "newton_iterations_per_
 def summarise(runs, fd, settings, scheme, n_cycles) -> dict:
     """The JSON summary: settings, the frequency-domain LCO, and one table row per run."""
     import platform
+
+    from taichi_flutter.time.algorithmic_damping import numerical_damping
 
     w = 2 * math.pi * fd["lco_frequency_hz"]
     tau = float(fd["attraction_time_s"])

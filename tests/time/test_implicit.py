@@ -25,6 +25,7 @@ from taichi_flutter.fem.modal import modal_analysis
 from taichi_flutter.fem.static import solve_static
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.model_builder import ModelBuilder
+from taichi_flutter.time.algorithmic_damping import characteristic_roots, principal_root as principal
 from taichi_flutter.time.implicit import (ImplicitSolver, Recorder, generalized_alpha, hht, newmark)
 
 
@@ -67,22 +68,6 @@ def prony_roots(x, order):
     return np.roots(np.concatenate([[1.0], -c]))
 
 
-def characteristic_roots(scheme, Omega):
-    """Closed-form characteristic polynomial (module docstring) -> its roots."""
-    am, af, g, b = scheme.alpha_m, scheme.alpha_f, scheme.gamma, scheme.beta
-    P = np.polynomial.Polynomial
-    z = P([0.0, 1.0])
-    poly = (z - 1) ** 2 * ((1 - am) * z + am) + Omega**2 * ((1 - af) * z + af) * (
-        (1 - g) + g * z + (z - 1) * ((0.5 - b) + b * z))
-    return poly.roots()
-
-
-def principal(roots):
-    """The complex pair (largest modulus among the roots with a positive imaginary part)."""
-    c = roots[np.imag(roots) > 1e-12]
-    return c[np.argmax(np.abs(c))]
-
-
 def run_sdof(scheme, Omega, geometry="linear", n_steps=14, m=2.0, k=50.0):
     w = np.sqrt(k / m)
     solver = ImplicitSolver(StructuralSystem(sdof(m, k)), Omega / w, scheme, geometry=geometry)
@@ -104,6 +89,30 @@ def test_average_acceleration_period_elongation(Omega, geometry):
     assert abs(zp) == pytest.approx(1.0, abs=1e-8)
     elongation = Omega / np.angle(zp)
     assert elongation == pytest.approx(Omega / (2.0 * np.arctan(Omega / 2.0)), rel=1e-6)
+
+
+def test_closed_form_polynomial_against_known_amplification():
+    """time.algorithmic_damping (the closed form the solver is checked against below and experiments/
+    dt_study.py uses) against independent closed forms: average acceleration rho = 1 and period elongation
+    Omega / (2 atan(Omega/2)) - 1; HHT rho(inf) = (1 - alpha)/(1 + alpha); generalised-alpha rho(inf) =
+    rho_inf (approached monotonically, within 2e-4 at Omega = 1e6); Newmark with gamma = 1/2 + g,
+    beta = (1 + g)^2/4: damping ratio g Omega / 2 for small Omega (Hughes 1987, Sect. 9.3) -- to 1e-9 and
+    1 % (the last a first-order expansion)."""
+    from taichi_flutter.time.algorithmic_damping import numerical_damping
+
+    for Om in (0.1, 1.0, 3.0):
+        nd = numerical_damping(newmark(), Om)
+        assert nd["spectral_radius"] == pytest.approx(1.0, abs=1e-9)
+        assert nd["period_elongation"] == pytest.approx(Om / (2 * np.arctan(Om / 2)) - 1, rel=1e-9)
+    for scheme, rho in ((hht(0.1), 0.9 / 1.1), (hht(1 / 3), 0.5), (generalized_alpha(0.5), 0.5),
+                        (generalized_alpha(0.8), 0.8)):
+        # where the roots coincide at infinity (rho_inf = 0.5: a triple root) they converge as Omega^(-2/3):
+        # measured 1.6e-2 ... 1.6e-4 of rho_inf from Omega = 1e3 to 1e6 (HHT 0.1: as Omega^-2, 2.7e-12)
+        err = [abs(np.abs(characteristic_roots(scheme, Om)).max() / rho - 1) for Om in (1e3, 1e4, 1e5, 1e6)]
+        assert all(a > b for a, b in zip(err, err[1:])) and err[-1] < 2e-4, (scheme.name, err)
+    g = 0.005
+    nd = numerical_damping(newmark(0.5 + g, 0.25 * (1 + g) ** 2), 0.02)
+    assert nd["damping_ratio"] == pytest.approx(g * 0.02 / 2, rel=0.01)
 
 
 SCHEMES = [hht(0.05), hht(0.1), hht(1.0 / 3.0), generalized_alpha(0.5), generalized_alpha(0.8),
