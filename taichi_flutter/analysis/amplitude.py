@@ -14,6 +14,8 @@ same stage (Figs. 18-19: the deck lifts up). Here:
   that decay to zero); ``settle_time`` is the start of the earliest cycle from which all later cycles
   satisfy the same bound;
 * :func:`upcrossing_times` -- mean up-crossings of a history (cycle starts of the paper's ``T_n``);
+* :func:`upcrossing_cycles` -- the amplitude of each cycle between successive up-crossings (the record's own
+  cycles, no f0 needed: for comparing runs whose frequencies differ slightly, e.g. two integrators);
 * :func:`lco_extrapolation` -- the LCO amplitude ``A_inf`` of a run that has not settled yet, from its
   cycle amplitudes fitted by ``A_inf + b exp(-t/tau)`` (the approach to a stable LCO is exponential near
   it; ``tau`` = the attraction time, given or fitted).
@@ -41,7 +43,7 @@ import numpy as np
 from taichi_flutter.analysis.spectra import fundamental_frequency, parabolic_peak
 
 __all__ = ["CycleEnvelope", "cycle_envelope", "StableAmplitude", "stable_amplitude", "upcrossing_times",
-           "LCOExtrapolation", "lco_extrapolation", "SETTLE_N_CYCLES", "SETTLE_TOL"]
+           "LCOExtrapolation", "lco_extrapolation", "upcrossing_cycles", "SETTLE_N_CYCLES", "SETTLE_TOL"]
 
 SETTLE_N_CYCLES = 20
 SETTLE_TOL = 0.01
@@ -441,3 +443,39 @@ def lco_extrapolation(t, amplitude, tau: float | None = None, *, skip: int = 2) 
     tau_f = float(np.exp(best.x))
     coef, res, _ = fit(tau_f)
     return LCOExtrapolation(float(coef[0]), tau_f, True, float(coef[1]), res, span / tau_f, len(a))
+
+
+def upcrossing_cycles(t, x):
+    """Cycles of a 1-D history between its successive mean up-crossings.
+
+    Parameters
+    ----------
+    t : array_like (n,)
+        Uniform sample times (s).
+    x : array_like (n,)
+        History.
+
+    Returns
+    -------
+    t_mid : ndarray (k,)
+        Centre of each cycle (s).
+    amplitude : ndarray (k,)
+        Half the peak-to-peak of each cycle, extrema refined by the parabola through the extreme sample and
+        its neighbours (:func:`~taichi_flutter.analysis.spectra.parabolic_peak`).
+    up : ndarray (k + 1,)
+        The up-crossing times (s).
+    """
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    up = t[0] + upcrossing_times(x, 1.0 / float(np.median(np.diff(t))))
+    xm = x - x.mean()
+
+    def extreme(sel, sign):
+        k = np.flatnonzero(sel)[np.argmax(sign * xm[sel])]
+        return sign * float(parabolic_peak(sign * xm[k - 1], sign * xm[k], sign * xm[k + 1])[1])
+
+    amps = []
+    for a, b in zip(up[:-1], up[1:]):
+        sel = (t > a) & (t < b)
+        sel[[0, -1]] = False  # the parabola needs both neighbours
+        amps.append(0.5 * (extreme(sel, 1.0) - extreme(sel, -1.0)))
+    return 0.5 * (up[:-1] + up[1:]), np.array(amps), up

@@ -9,7 +9,8 @@ a two-harmonic waveform by dense evaluation (10^6 points per period).
 import numpy as np
 import pytest
 
-from taichi_flutter.analysis.amplitude import cycle_envelope, lco_extrapolation, stable_amplitude, upcrossing_times
+from taichi_flutter.analysis.amplitude import (cycle_envelope, lco_extrapolation, stable_amplitude, upcrossing_cycles,
+                                               upcrossing_times)
 
 FS = 20.0
 F0 = 0.2317
@@ -147,3 +148,14 @@ def test_lco_extrapolation_of_an_unsettled_record(start):
     assert not given.tau_fitted and given.amplitude == pytest.approx(A_INF, rel=2e-3)
     with pytest.raises(ValueError, match="at least 4"):
         lco_extrapolation(env.t_center[:5], env.amplitude[:5])
+
+
+def test_upcrossing_cycles_of_a_saturating_lco():
+    """The record's own cycles: a Stuart-Landau envelope with a mean, 20 samples per period: the cycle count
+    is the record's, each cycle's half peak-to-peak within 0.3 % of A_inf of the closed-form envelope at
+    its centre (it grows by up to 0.8 % within a cycle), the up-crossing period 1/F0 within 1e-3."""
+    t = np.arange(0, 600, 1 / FS)
+    tm, a, up = upcrossing_cycles(t, lco(t, 0.01))
+    assert len(a) == len(up) - 1 and abs(len(up) - 600 * F0) <= 2
+    assert np.abs(a - landau(tm)).max() < 3e-3 * A_INF
+    assert np.median(np.diff(up)) == pytest.approx(1 / F0, rel=1e-3)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from taichi_flutter.analysis.amplitude import lco_extrapolation, upcrossing_cycles
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
@@ -28,35 +29,6 @@ RF_FILE = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
 _spec = importlib.util.spec_from_file_location("decks", ROOT / "tests/frequency/decks.py")
 decks = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(decks)
-
-
-def crossing_times(t, x):
-    """Zero crossings of x - mean (linear interpolation between samples)."""
-    x = x - x.mean()
-    s = np.signbit(x)
-    i = np.flatnonzero(s[1:] != s[:-1])
-    return t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
-
-
-def cycle_amplitudes(t, x):
-    """(t_mid, amplitude) of each full cycle between successive up-crossings of the mean: half the
-    peak-to-peak, extrema refined by a parabola through the sample and its neighbours."""
-    xm = x - x.mean()
-    tc = crossing_times(t, x)
-    up = tc[::2] if xm[np.searchsorted(t, tc[0])] > 0 else tc[1::2]
-
-    def extreme(sel, sign):
-        k = np.flatnonzero(sel)[np.argmax(sign * xm[sel])]
-        y0, y1, y2 = xm[k - 1], xm[k], xm[k + 1]
-        den = y0 - 2 * y1 + y2
-        return y1 - 0.125 * (y0 - y2) ** 2 / den if den != 0 else y1
-
-    amps = []
-    for a, b in zip(up[:-1], up[1:]):
-        sel = (t > a) & (t < b)
-        sel[[0, -1]] = False
-        amps.append(0.5 * (extreme(sel, 1.0) - extreme(sel, -1.0)))
-    return 0.5 * (up[:-1] + up[1:]), np.array(amps)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -108,8 +80,8 @@ def test_free_vibration_small_suspension_large_deformation():
     assert xi[0] - u0 == pytest.approx(A, rel=1e-9) and xe[0] - u0 == pytest.approx(A, rel=1e-9)
 
     def frequency(t, x):
-        tc = crossing_times(t, x)
-        return 0.5 * (len(tc) - 1) / (tc[-1] - tc[0])
+        up = upcrossing_cycles(t, x)[2]
+        return (len(up) - 1) / (up[-1] - up[0])
 
     fe, fi = frequency(te, xe), frequency(ti, xi)
     Om = 2 * np.pi / per
@@ -117,7 +89,7 @@ def test_free_vibration_small_suspension_large_deformation():
     assert fi == pytest.approx(fe, rel=5e-3)
     assert abs(fe / fi - 1.0 - elongation) < 1e-4, (fe / fi - 1.0, elongation)
     assert abs(fe / f_mode - 1.0) > 5e-4  # finite amplitude: not the linearised frequency
-    ae, ai = cycle_amplitudes(te, xe)[1], cycle_amplitudes(ti, xi)[1]
+    ae, ai = upcrossing_cycles(te, xe)[1], upcrossing_cycles(ti, xi)[1]
     n = min(len(ae), len(ai))
     assert n >= 18
     np.testing.assert_allclose(ai[:n], ae[:n], rtol=1e-2)
@@ -191,11 +163,9 @@ def lco_amplitude(t, x, tau, skip_cycles=2):
     up-crossings) fitted by ``A_inf + b exp(-t/tau)`` with the frequency domain's attraction time tau
     (linear least squares; the approach to a stable LCO is exponential near it). Returns A_inf, the mean
     of the last 5 cycles and the fit's largest residual."""
-    tm, a = cycle_amplitudes(t, x)
-    a, tm = a[skip_cycles:], tm[skip_cycles:]
-    G = np.stack([np.ones_like(tm), np.exp(-tm / tau)], axis=1)
-    coef, *_ = np.linalg.lstsq(G, a, rcond=None)
-    return float(coef[0]), float(a[-5:].mean()), float(np.abs(G @ coef - a).max())
+    tm, a, _ = upcrossing_cycles(t, x)
+    ex = lco_extrapolation(tm, a, tau=tau, skip=skip_cycles)
+    return ex.amplitude, float(a[-5:].mean()), ex.residual
 
 
 def test_lco_implicit_converges_to_explicit():
