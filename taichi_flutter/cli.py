@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from taichi_flutter.errors import UserError
+
 COMMANDS = (
     "build",
     "static",
@@ -23,10 +25,6 @@ COMMANDS = (
     "run",
     "study",
 )
-
-
-class UserError(Exception):
-    """Bad input from the user: printed as one clear message, exit code 2 (no traceback)."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -39,6 +39,6 @@ def parse_range(text: str, option: str) -> np.ndarray:
             raise ValueError
         return vals
     except ValueError:
-        from taichi_flutter.cli import UserError
+        from taichi_flutter.errors import UserError
 
         raise UserError(f"{option} {text!r}: use start:stop:step (step > 0, stop >= start) or a comma list") from None

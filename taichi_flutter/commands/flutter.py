@@ -17,7 +17,7 @@ from taichi_flutter.commands._common import write_json
 
 
 def _user_error(msg):
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
 
     return UserError(msg)
 

@@ -21,7 +21,7 @@ def register(sub):
 
 def run(args):
     from taichi_flutter import backend
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
     from taichi_flutter.fem.modal import modal_analysis
     from taichi_flutter.fem.static import SingularStiffnessError
     from taichi_flutter.fem.system import StructuralSystem

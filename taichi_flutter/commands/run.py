@@ -37,7 +37,7 @@ _QTY = re.compile(r"^\s*([-+0-9.eE:]+?)\s*(mm|m|deg|rad)\s*$")
 
 
 def _err(msg):
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
 
     return UserError(msg)
 

@@ -48,7 +48,7 @@ _IMPLICIT_OPTIONS = {"newton": "--newton", "predictor": "--predictor", "processe
 
 
 def _err(msg):
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
 
     return UserError(msg)
 

@@ -13,7 +13,7 @@ from taichi_flutter.commands._common import parse_range, write_json  # noqa: F40
 
 
 def _user_error(msg):
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
 
     return UserError(msg)
 

@@ -17,7 +17,7 @@ def register(sub):
 
 
 def pick_load_case(model, name):
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
 
     if name is not None:
         if name not in model.load_cases:
@@ -34,7 +34,7 @@ def run(args):
     import numpy as np
 
     from taichi_flutter import backend
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
     from taichi_flutter.fem.static import ConvergenceError, SingularStiffnessError, solve_static
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model import load_model

@@ -61,7 +61,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from taichi_flutter.cli import UserError
+    from taichi_flutter.errors import UserError
     from taichi_flutter.commands._common import parse_range
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
