@@ -169,13 +169,56 @@ def _dataset(group, name, value, units=None, description=None, big=False):
     return ds
 
 
-def _write_tree(group, tree: dict):
-    """Nested dict of arrays/scalars -> groups and datasets (for plug-in states)."""
+def _scale(group, name, values, units, description):
+    """The dimension ``name`` of ``group`` (an HDF5 dimension scale, i.e. a netCDF-4 coordinate variable),
+    created on first use. Each group holds the scales of its own dimensions: netCDF sees a dimension only
+    in the group that defines it and in that group's subgroups, never in a sibling."""
+    if name in group:
+        return group[name]
+    ds = _dataset(group, name, values, units=units, description=description)
+    ds.make_scale(name)
+    return ds
+
+
+def _index_scale(group, name, n, description=None):
+    return _scale(group, name, np.arange(n, dtype=np.int64), "1", description or f"{name} index (0-based)")
+
+
+def _attach(ds, scales):
+    """Attach one dimension scale per axis of ``ds`` (dims labelled with the scales' names)."""
+    for i, sc in enumerate(scales):
+        ds.dims[i].attach_scale(sc)
+        ds.dims[i].label = sc.name.rsplit("/", 1)[-1]
+
+
+def _generic_dims(group, key, shape, n_cases, named=None):
+    """Scales for an array without a fixed layout (plug-in entries, checkpoint states): the names in
+    ``named`` when given, else 'case' for a first axis of the number of cases and '<key>_dim<i>' otherwise."""
+    names = list(named) if named else ["case" if (i == 0 and n == n_cases) else f"{key}_dim{i}"
+                                       for i, n in enumerate(shape)]
+    out = []
+    for name, n in zip(names, shape):
+        sc = _index_scale(group, name, n, "case index" if name == "case" else None)
+        if sc.shape != (n,):
+            sc = _index_scale(group, f"{key}_{name}", n)
+        out.append(sc)
+    return out
+
+
+def _write_tree(group, tree: dict, n_cases: int):
+    """Nested dict of arrays/scalars -> groups and datasets (for plug-in states), each axis a dimension."""
     for key, value in tree.items():
         if isinstance(value, dict):
-            _write_tree(group.create_group(str(key)), value)
+            _write_tree(group.create_group(str(key)), value, n_cases)
         else:
-            _dataset(group, str(key), value, big=np.asarray(value).size > 4096)
+            a = np.asarray(value)
+            ds = _dataset(group, str(key), a, big=a.size > 4096)
+            _attach(ds, _generic_dims(group, str(key), a.shape, n_cases))
+
+
+def _is_scale(ds) -> bool:
+    """A dimension (coordinate) dataset this module added for netCDF: skipped when reading arrays back."""
+    return ds.attrs.get("CLASS") == b"DIMENSION_SCALE"
 
 
 def _read_tree(group) -> dict:
@@ -184,7 +227,7 @@ def _read_tree(group) -> dict:
     for key, obj in group.items():
         if isinstance(obj, h5py.Group):
             out[key] = _read_tree(obj)
-        else:
+        elif not _is_scale(obj):
             out[key] = _read_dataset(obj)
     return out
 
@@ -194,6 +237,12 @@ def _read_dataset(ds):
         a = ds.asstr()[()]
         return np.asarray(a, dtype=object) if np.ndim(a) else str(a)
     return ds[()]
+
+
+PLUGIN_DIMS = {"tracked_amplitude": ("case", "deck_node"), "deck_node_id": ("deck_node",)}
+"""Dimension names of the plug-in entries this package writes (others: :func:`_generic_dims`)."""
+
+CASE_DESCRIPTION = "case index (0-based), the same in every group"
 
 
 def _write(f, res: RunResults):
@@ -207,8 +256,7 @@ def _write(f, res: RunResults):
 
     cases = f.create_group("cases")
     cases.attrs["description"] = "per-case parameters, one entry per case (index along the 'case' dimension)"
-    case_ds = _dataset(cases, "case", np.arange(C, dtype=np.int64), units="1", description="case index")
-    case_ds.make_scale("case")
+    case_ds = _index_scale(cases, "case", C, CASE_DESCRIPTION)
     for key, value in res.cases.items():
         if key == "case":
             continue
@@ -216,47 +264,22 @@ def _write(f, res: RunResults):
         if a.shape[:1] != (C,):
             raise ValueError(f"case parameter {key!r} has shape {a.shape}, expected ({C}, ...)")
         ds = _dataset(cases, key, a, units=res.case_units.get(key))
-        ds.dims[0].attach_scale(case_ds)
-        ds.dims[0].label = "case"
+        _attach(ds, [case_ds] + _generic_dims(cases, key, a.shape[1:], -1))
 
     recs = f.create_group("recorders")
     recs.attrs["description"] = DOF_MEANING
     for name, rec in res.recorders.items():
-        g = recs.create_group(name)
-        g.attrs["every"] = int(rec.every)
-        data = np.asarray(rec.data, dtype=np.float64)
-        T, K = len(rec.t), len(rec.dof)
-        if data.shape != (C, T, K):
-            raise ValueError(f"recorder {name!r}: data shape {data.shape}, expected {(C, T, K)}")
-        t = _dataset(g, "time", np.asarray(rec.t, dtype=np.float64), units="s", description="sample times")
-        t.make_scale("time")
-        ch = _dataset(g, "channel", np.arange(K, dtype=np.int64), units="1", description="channel index")
-        ch.make_scale("channel")
-        labels = {
-            "node_id": (np.asarray(rec.node_id, dtype=np.int64), "1", "user node id of the channel"),
-            "node_index": (np.asarray(rec.node_index, dtype=np.int64), "1", "0-based node index of the channel"),
-            "dof": (np.array(list(rec.dof), dtype=object), "1", DOF_MEANING),
-            "label": (np.array(rec.labels, dtype=object), "1", "'node <id> <dof>'"),
-            "units": (np.array(rec.units, dtype=object), "1", "units of each channel"),
-        }
-        for key, (arr, unit, desc) in labels.items():
-            ds = _dataset(g, "channel_" + key, arr, units=unit, description=desc)
-            ds.dims[0].attach_scale(ch)
-            ds.dims[0].label = "channel"
-        d = _dataset(g, "data", data, units="per channel: see channel_units", big=True,
-                     description="recorded history, dims (case, time, channel)")
-        d.attrs["dims"] = "case,time,channel"
-        for i, (scale, label) in enumerate(((case_ds, "case"), (t, "time"), (ch, "channel"))):
-            d.dims[i].attach_scale(scale)
-            d.dims[i].label = label
+        _write_recorder(recs.create_group(name), rec, C)
 
     ins = f.create_group("instabilities")
     ins.attrs["description"] = ("cases stopped because their state left the bounds (non-finite, displacement "
                                 "or angular velocity too large): reset to the initial state and frozen")
     units = {"case": "1", "step": "1", "time": "s", "node_id": "1", "node_index": "1"}
-    for key in ("case", "step", "time", "node_id", "node_index"):
-        a = np.asarray(res.instabilities.get(key, []), dtype=np.float64 if key == "time" else np.int64)
-        _dataset(ins, key, a, units=units[key])
+    columns = {key: np.asarray(res.instabilities.get(key, []), dtype=np.float64 if key == "time" else np.int64)
+               for key in units}
+    ins_dim = _index_scale(ins, "instability", len(columns["case"]), "instability index (0-based)")
+    for key, a in columns.items():
+        _attach(_dataset(ins, key, a, units=units[key]), [ins_dim])
 
     pg = f.create_group("plugins")
     pg.attrs["description"] = "external-force plug-ins: report_json is each plug-in's report() as JSON"
@@ -268,13 +291,48 @@ def _write(f, res: RunResults):
         for key, value in pl.items():
             if key in ("name", "report", "units"):
                 continue
-            _dataset(g, key, value, units=units.get(key))
+            a = np.asarray(value)
+            ds = _dataset(g, key, a, units=units.get(key))
+            named = PLUGIN_DIMS.get(key) if len(PLUGIN_DIMS.get(key, ())) == a.ndim else None
+            _attach(ds, _generic_dims(g, key, a.shape, C, named))
 
     if res.node_ids is not None:
         m = f.create_group("model")
         m.attrs["description"] = "node ids and reference coordinates of the model (x along the bridge, z up)"
-        _dataset(m, "node_ids", np.asarray(res.node_ids, dtype=np.int64), units="1")
-        _dataset(m, "coords", np.asarray(res.coords, dtype=np.float64), units="m")
+        node = _index_scale(m, "node", len(res.node_ids), "0-based node index")
+        axis = _scale(m, "axis", np.array(["x", "y", "z"], dtype=object), "1",
+                      "global axis: x along the bridge, y across (wind along +y), z up")
+        _attach(_dataset(m, "node_ids", np.asarray(res.node_ids, dtype=np.int64), units="1",
+                         description="user node id"), [node])
+        _attach(_dataset(m, "coords", np.asarray(res.coords, dtype=np.float64), units="m",
+                         description="reference coordinates"), [node, axis])
+
+
+def _write_recorder(g, rec: RecorderData, C: int):
+    """One ``/recorders/<name>`` group, self-contained for netCDF: its own case, time and channel
+    dimensions; the channel labels are coordinates of ``data``."""
+    g.attrs["every"] = int(rec.every)
+    data = np.asarray(rec.data, dtype=np.float64)
+    T, K = len(rec.t), len(rec.dof)
+    if data.shape != (C, T, K):
+        raise ValueError(f"recorder {rec.name!r}: data shape {data.shape}, expected {(C, T, K)}")
+    case = _index_scale(g, "case", C, CASE_DESCRIPTION)
+    t = _scale(g, "time", np.asarray(rec.t, dtype=np.float64), "s", "sample times")
+    ch = _index_scale(g, "channel", K, "channel index")
+    labels = {
+        "node_id": (np.asarray(rec.node_id, dtype=np.int64), "1", "user node id of the channel"),
+        "node_index": (np.asarray(rec.node_index, dtype=np.int64), "1", "0-based node index of the channel"),
+        "dof": (np.array(list(rec.dof), dtype=object), "1", DOF_MEANING),
+        "label": (np.array(rec.labels, dtype=object), "1", "'node <id> <dof>'"),
+        "units": (np.array(rec.units, dtype=object), "1", "units of each channel"),
+    }
+    for key, (arr, unit, desc) in labels.items():
+        _attach(_dataset(g, "channel_" + key, arr, units=unit, description=desc), [ch])
+    d = _dataset(g, "data", data, units="per channel: see channel_units", big=True,
+                 description="recorded history, dims (case, time, channel)")
+    d.attrs["dims"] = "case,time,channel"
+    d.attrs["coordinates"] = " ".join("channel_" + key for key in labels)
+    _attach(d, [case, t, ch])
 
 
 def _atomic(path, writer):
@@ -324,14 +382,14 @@ def _read(f) -> RunResults:
             name=name, t=g["time"][()], data=g["data"][()], node_index=g["channel_node_index"][()],
             node_id=g["channel_node_id"][()], dof=[str(d) for d in g["channel_dof"].asstr()[()]],
             every=int(g.attrs["every"]))
-    ins = {key: ds[()] for key, ds in f["instabilities"].items()}
+    ins = {key: ds[()] for key, ds in f["instabilities"].items() if not _is_scale(ds)}
     plugins = []
     for k in sorted(f["plugins"].keys(), key=int):
         g = f["plugins"][k]
         entry = {"name": g.attrs.get("name", ""), "report": json.loads(g.attrs["report_json"])}
         units = {}
         for key, ds in g.items():
-            if isinstance(ds, h5py.Dataset):
+            if isinstance(ds, h5py.Dataset) and not _is_scale(ds):
                 entry[key] = _read_dataset(ds)
                 if "units" in ds.attrs:
                     units[key] = ds.attrs["units"]
@@ -375,12 +433,16 @@ def write_checkpoint(path, res: RunResults, checkpoint: dict, config: dict) -> P
                                   "at the previous half step, device fields and plug-in states; the recorders "
                                   "hold every sample of a step < 'step'")
         s = g.create_group("state")
-        for key, unit in (("u", "m"), ("R", "1"), ("v", "m/s"), ("omega", "rad/s")):
-            _dataset(s, key, getattr(st, key), units=unit, big=True)
-        _write_tree(g.create_group("fields"), checkpoint.get("fields", {}))
+        C = int(np.shape(st.u)[0])
+        for key, unit, dims in (("u", "m", ("case", "node", "component")), ("R", "1", ("case", "node", "row", "column")),
+                                ("v", "m/s", ("case", "node", "component")),
+                                ("omega", "rad/s", ("case", "node", "component"))):
+            a = np.asarray(getattr(st, key))
+            _attach(_dataset(s, key, a, units=unit, big=True), _generic_dims(s, key, a.shape, C, dims))
+        _write_tree(g.create_group("fields"), checkpoint.get("fields", {}), C)
         pg = g.create_group("plugins")
         for k, pst in enumerate(checkpoint.get("plugins", [])):
-            _write_tree(pg.create_group(str(k)), pst)
+            _write_tree(pg.create_group(str(k)), pst, C)
 
     _atomic(path, writer)
     return Path(path)

@@ -207,3 +207,57 @@ def test_progress_line_and_tty_detection():
     assert "50.0%" in out and "case-steps/s" in out and "ETA" in out and out.endswith("\n")
     assert not RunProgress(10, 1, stream=Tty(), enabled=False).enabled  # --quiet
     assert format_duration(3725) == "1:02:05" and format_duration(65) == "1:05"
+
+
+def _h5_groups(path):
+    out = []
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, obj: out.append(name) if isinstance(obj, h5py.Group) else None)
+    return [None] + out
+
+
+def test_every_group_opens_with_xarray(tmp_path):
+    """netCDF-4 readers (xarray + h5netcdf) open every group of a results and a checkpoint file with named
+    dimensions and coordinates (no phony dimensions, no 'case' looked up in a sibling group), and see the
+    same values read_results reads (bitwise: the same HDF5 datasets)."""
+    xr = pytest.importorskip("xarray")
+    res = _results()
+    rng = np.random.default_rng(1)
+    C, N = 3, 12
+    st = ExplicitState(rng.random((C, N, 3)), rng.random((C, N, 3, 3)), rng.random((C, N, 3)), rng.random((C, N, 3)),
+                       t=0.5, step=10, started=True)
+    ckpt = {"state": st, "fields": {"alive": np.ones(C, np.int32), "qd": rng.random((C, N, 6))},
+            "plugins": [{"lag_states": rng.random((C, 2, 7)), "tracker": {"a": rng.random(C)}}]}
+    write_checkpoint(tmp_path / "c.h5", res, ckpt, {})
+    for group in _h5_groups(tmp_path / "c.h5"):
+        with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group=group) as ds:
+            assert not any(str(d).startswith("phony_dim") for d in ds.sizes), group
+            for name in ds.sizes:  # every dimension has a coordinate with units
+                assert "units" in ds[name].attrs, (group, name)
+    back = read_results(tmp_path / "c.h5")
+    for name, rec in back.recorders.items():
+        with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group=f"recorders/{name}") as ds:
+            assert ds["data"].dims == ("case", "time", "channel")
+            assert np.array_equal(ds["data"].values, rec.data) and np.array_equal(ds["time"].values, rec.t)
+            assert ds["time"].attrs["units"] == "s" and list(ds["channel_label"].values) == rec.labels
+            assert list(ds["channel_units"].values) == rec.units and np.array_equal(ds["case"].values, np.arange(C))
+            assert ds.attrs["every"] == rec.every
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group="cases") as ds:
+        assert ds["wind_speed"].dims == ("case",) and ds["wind_speed"].attrs["units"] == "m/s"
+        assert np.array_equal(ds["wind_speed"].values, back.cases["wind_speed"], equal_nan=True)
+        assert list(ds["perturb_mode"].values) == list(back.cases["perturb_mode"])
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group="model") as ds:
+        assert ds["coords"].dims == ("node", "axis") and list(ds["axis"].values) == ["x", "y", "z"]
+        assert np.array_equal(ds["coords"].values, back.coords) and np.array_equal(ds["node_ids"].values, back.node_ids)
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group="instabilities") as ds:
+        assert ds["time"].dims == ("instability",) and np.array_equal(ds["step"].values, back.instabilities["step"])
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group="plugins/0") as ds:
+        assert ds["tracked_amplitude"].dims == ("case", "deck_node")
+        assert np.array_equal(ds["tracked_amplitude"].values, back.plugins[0]["tracked_amplitude"])
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf", group="checkpoint/state") as ds:
+        assert ds["R"].dims == ("case", "node", "row", "column") and np.array_equal(ds["R"].values, st.R)
+    with xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf") as ds:
+        assert ds.attrs["format"] == FORMAT and ds.attrs["geometry"] == "large-deformation"
+    _, got, _ = read_checkpoint(tmp_path / "c.h5")  # the added dimensions are not read back as state
+    assert sorted(got["fields"]) == ["alive", "qd"] and sorted(got["plugins"][0]) == ["lag_states", "tracker"]
+    assert sorted(back.instabilities) == ["case", "node_id", "node_index", "step", "time"]
