@@ -24,6 +24,7 @@ COMMANDS = (
     "flutter",
     "run",
     "study",
+    "sweep",
 )
 
 

@@ -48,6 +48,8 @@ def register(sub):
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output directory")
     p.add_argument("--json", default=None, metavar="SUMMARY", help="write a JSON summary (docs/cli.md)")
     p.add_argument("--resume", action="store_true", help="go on with OUTDIR's batches (a plain rerun does the same)")
+    p.add_argument("--plan-only", action="store_true",
+                   help="write the batch specs (OUTDIR/batches/b*.toml) and stop (a job array runs them)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
 
@@ -64,7 +66,7 @@ def options_from_args(args):
                         perturb=tuple(args.perturb), record=tuple(args.record) if args.record else None,
                         rho=args.rho, modes=args.modes, load_case=args.load_case, batch_size=args.batch_size,
                         checkpoint_every=args.checkpoint_every, workers=args.workers, scheduler=args.scheduler,
-                        resume=args.resume, quiet=args.quiet)
+                        resume=args.resume, plan_only=args.plan_only, quiet=args.quiet)
 
 
 def run(args) -> int:

@@ -57,6 +57,7 @@ class SweepOptions:
     workers: int | None = None
     scheduler: str | None = None
     resume: bool = False
+    plan_only: bool = False
     quiet: bool = False
 
 
@@ -216,10 +217,13 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
         raise UserError(f"--resume: {outdir / 'batches'} does not exist (nothing to resume; omit --resume)")
     batches, dt = plan_batches(opts, dt=dt)
     write_batch_specs(batches)
+    n_cases = sum(b.n_cases for b in batches)
+    if opts.plan_only:
+        return SweepSummary(cases=n_cases, batches=len(batches), workers=0, wall_s=time.perf_counter() - t0,
+                            case_steps_per_s=0.0, ensemble=None, dt=dt, outdir=str(outdir))
     todo, skipped = [], []
     for b in batches:
         (skipped if batch_is_done(b.output, b.spec.sha256())[0] else todo).append(b)
-    n_cases = sum(b.n_cases for b in batches)
     progress = SweepProgress(n_cases, cases_done=sum(b.n_cases for b in skipped), stream=stream,
                              enabled=not opts.quiet)
     outcomes, workers = {}, 0
