@@ -204,7 +204,7 @@ class DaskExecutor:
             self.threads = None
         else:
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.ERROR)
+                                        dashboard_address=":0", silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
             self.threads = max(1, machine_cores() // self.workers)
         return self
@@ -218,8 +218,10 @@ class DaskExecutor:
 
     @property
     def dashboard(self) -> str | None:
-        """The Dask dashboard address, when the scheduler serves one (it needs bokeh)."""
-        if self.client is None:
+        """The Dask dashboard address, when the scheduler serves one (its pages need bokeh)."""
+        import importlib.util
+
+        if self.client is None or (self.cluster is not None and importlib.util.find_spec("bokeh") is None):
             return None
         services = self.client.scheduler_info().get("services", {})
         return self.client.dashboard_link if "dashboard" in services else None
