@@ -140,13 +140,31 @@ def common_time_step(specs) -> float:
     return min(float(time_step(prepare(s))[0]) for s in specs)
 
 
+def _planned_time_step(outdir: Path) -> float | None:
+    """The time step of an earlier plan in ``outdir`` (its first batch spec), None when there is none. A
+    rerun takes it instead of recomputing the automatic step (a modal analysis whose last bits may depend on
+    the BLAS threads of the process); the specs are then compared whole, so a rerun with other options is
+    still refused (:func:`write_batch_specs`)."""
+    import tomllib
+
+    first = outdir / "batches" / "b000.toml"
+    try:
+        dt = tomllib.loads(first.read_text()).get("dt")
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    return float(dt) if isinstance(dt, (int, float)) and not isinstance(dt, bool) else None
+
+
 def plan_batches(opts: SweepOptions, *, dt: float | None = None) -> tuple[list[SweepBatch], float | None]:
     """The batches of the sweep (UserError for bad options, before anything runs) and the sweep's dt (None
     when given per integrator). ``dt``: skip the automatic step's computation (tests, a known step)."""
     _check_options(opts)
     whole = [_geometry_spec(opts, g, i) for g in opts.geometries for i in opts.integrators]
     if any(s.dt == "auto" for s in whole):
-        dt = dt if dt is not None else common_time_step([s for s in whole if s.dt == "auto"])
+        if dt is None:
+            dt = _planned_time_step(Path(opts.outdir))
+        if dt is None:
+            dt = common_time_step([s for s in whole if s.dt == "auto"])
         whole = [s.with_(dt=dt) if s.dt == "auto" else s for s in whole]
     elif len({s.dt for s in whole}) == 1:
         dt = float(whole[0].dt)
