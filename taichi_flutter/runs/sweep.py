@@ -265,7 +265,7 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
     ensemble = None
     if finished:
         ensemble = build_ensemble([b.output for b in finished], outdir / "ensemble.nc",
-                                  attrs={"sweep_outdir": str(outdir.resolve()), "dt": float(dt) if dt else 0.0})
+                                  attrs={"sweep_outdir": str(outdir.resolve()), **({"dt": float(dt)} if dt else {})})
     return SweepSummary(cases=n_cases, batches=len(batches), workers=workers, wall_s=time.perf_counter() - t0,
                         case_steps_per_s=progress.rate() if todo else 0.0, ensemble=str(ensemble) if ensemble else None,
                         skipped_batches=[b.name for b in skipped], failed_cases=_failed_cases(batches, outcomes),
