@@ -180,13 +180,13 @@ def main(argv=None):
         args.v_amplitudes, args.t_amplitudes = "0.5:2:0.5", "0.5:3.5:1"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from taichi_flutter.commands.run import _mid_node
+    from taichi_flutter.runs.recorders import mid_span_node
     from taichi_flutter.model import load_model
     from taichi_flutter.time.results import read_results
 
     model = load_model(args.model)
     deck = np.asarray(model.groups["deck"])
-    mid = _mid_node(model, deck)
+    mid = mid_span_node(model, deck)
     mid_id = int(model.node_ids[mid])
     from taichi_flutter.fem.state import StructuralState
 

@@ -31,7 +31,9 @@ Decisions a newcomer may question:
   case's end otherwise. A case reports its own progress by calling :func:`report` with a fraction in
   [0, 1] (e.g. from ``ImplicitSolver.run(callback=...)``); without it a case counts 0 until it ends.
 * **Errors**: the first case that raises stops the pool; the exception is re-raised as
-  :class:`CaseError` naming the case, with the worker's traceback text.
+  :class:`CaseError` naming the case, with the worker's traceback text. With ``on_error="return"`` the
+  other cases go on and the failed case's entry of the result list is its :class:`CaseError` (the local
+  executor of the run layer, :class:`taichi_flutter.runs.executor.LocalExecutor`).
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ class CaseError(RuntimeError):
         super().__init__(f"case {case}: {message}" + (f"\n--- worker traceback ---\n{worker_traceback}"
                                                        if worker_traceback else ""))
         self.case = case
+        self.message = message
         self.worker_traceback = worker_traceback
 
 
@@ -154,7 +157,7 @@ def _worker_run(args):
 # ------------------------------------------------------------------------------------------------------
 def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: int | None = None,
               progress: bool = True, stream=None, label: str = "implicit", start_method: str = "spawn",
-              threads: int | None = None) -> list:
+              threads: int | None = None, on_error: str = "raise") -> list:
     """Run ``make_case(i)`` for ``i = 0 .. n_cases - 1``, one case per process; results in case order.
 
     Parameters
@@ -174,6 +177,8 @@ def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: in
     start_method : "spawn" (default) | "forkserver" | "fork"
     threads : int or None
         Taichi CPU threads per worker (``TI_CPU_MAX_NUM_THREADS``); BLAS/OpenMP threads are always 1 in workers.
+    on_error : "raise" (default) | "return"
+        "return": a case that raises gets its :class:`CaseError` as its result and the others go on.
 
     Raises
     ------
@@ -188,6 +193,8 @@ def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: in
     processes = int(processes)
     if processes < 1:
         raise ValueError(f"processes must be >= 1, got {processes}")
+    if on_error not in ("raise", "return"):
+        raise ValueError(f"on_error must be 'raise' or 'return', got {on_error!r}")
     bar = _Progress(n_cases, label, stream, progress)
     results: list = [None] * n_cases
     if n_cases == 0:
@@ -201,7 +208,9 @@ def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: in
                 try:
                     results[i] = make_case(i)
                 except Exception as exc:
-                    raise CaseError(i, f"{type(exc).__name__}: {exc}") from exc
+                    if on_error == "raise":
+                        raise CaseError(i, f"{type(exc).__name__}: {exc}") from exc
+                    results[i] = CaseError(i, f"{type(exc).__name__}: {exc}", traceback.format_exc())
                 bar.finish(i)
         finally:
             _reporter.update(saved)
@@ -226,9 +235,9 @@ def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: in
                     bar.update(case, f)
             for i in [k for k, r in pending.items() if r.ready()]:
                 idx, ok, value, tb = pending.pop(i).get()
-                if not ok:
+                if not ok and on_error == "raise":
                     raise CaseError(idx, value, tb)
-                results[idx] = value
+                results[idx] = value if ok else CaseError(idx, value, tb)
                 bar.finish(idx)
             if pending:
                 time.sleep(0.05)

@@ -142,9 +142,9 @@ def test_implicit_results_file_like_the_explicit_one(pair):
 def one_modal_analysis(monkeypatch):
     """The modes of the first run for every later run of this process: ARPACK's random start vector differs
     from call to call, so two runs would start from perturbations equal only to round-off."""
-    from taichi_flutter.commands import run as run_command
+    from taichi_flutter.runs.modes import ModeBook
 
-    compute, seen = run_command.ModeBook._compute, {}
+    compute, seen = ModeBook._compute, {}
 
     def once(book, n):
         if (book.geometry, n) not in seen:
@@ -152,7 +152,7 @@ def one_modal_analysis(monkeypatch):
             seen[book.geometry, n] = book.res, book.labels
         book.res, book.labels = seen[book.geometry, n]
 
-    monkeypatch.setattr(run_command.ModeBook, "_compute", once)
+    monkeypatch.setattr(ModeBook, "_compute", once)
 
 
 def test_pool_equals_the_cases_run_alone(tmp_path, one_modal_analysis):
@@ -252,7 +252,7 @@ def test_wind_cases_through_the_cli_equal_the_solver_and_hook(tmp_path, one_moda
     case built directly with ImplicitSolver + ImplicitSelfExcited (the set-up of experiments/dt_study.py) to
     1e-12 of their peaks."""
     from taichi_flutter.aero.rational_function import load_rf_toml
-    from taichi_flutter.commands.run import ModeBook
+    from taichi_flutter.runs.modes import ModeBook
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model import load_model

@@ -1,0 +1,250 @@
+"""The explicit driver: every case of a batch as a SIMD lane of one
+:class:`~taichi_flutter.time.explicit.ExplicitSolver` (one process, one compile), with checkpoints every
+``spec.checkpoint_every`` s of simulated time to ``RESULTS.ckpt.h5`` and ``resume`` from them (the same
+spec; a longer ``duration`` extends a finished run). A case that leaves the state bounds is stopped by
+the solver (its lane freezes) and reported in ``/instabilities``; the other cases go on."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from taichi_flutter.errors import UserError
+from taichi_flutter.runs.batch import Batch, stability_stiffness, state_bounds
+from taichi_flutter.runs.recorders import make_recorder
+from taichi_flutter.runs.results_builder import Timing, explicit_results
+
+
+@dataclass
+class DriverResult:
+    """What a driver hands back: the results written to ``path``, the checkpoint file (or None) and how many
+    checkpoints were written, the warnings to show (one line each), and extra JSON summary keys."""
+
+    results: object
+    path: Path
+    checkpoint: Path | None = None
+    checkpoints_written: int = 0
+    warnings: list = field(default_factory=list)
+    summary_extra: dict = field(default_factory=dict)
+    line: str = ""
+    """The closing report line (stdout)."""
+    failures: list = field(default_factory=list)
+    """:class:`~taichi_flutter.runs.results_builder.CaseFailure` of the cases that stopped (implicit)."""
+
+
+def checkpoint_path(out) -> Path:
+    """RESULTS.h5 -> RESULTS.ckpt.h5 (another suffix: RESULTS.x.ckpt.h5)."""
+    out = Path(out)
+    return out.with_name(out.name + ".ckpt.h5") if out.suffix != ".h5" else out.with_suffix(".ckpt.h5")
+
+
+def time_step(batch: Batch):
+    """(dt, stability bound) of the batch: ``dt='auto'`` is the bound's ``dt_auto``; a given step above the
+    critical one is refused (UserError naming the field)."""
+    from taichi_flutter.time.explicit_stability import SAFETY, stability_bound
+
+    spec, system = batch.spec, batch.system
+    K = stability_stiffness(system, batch.initial, spec.geometry, batch.f_dead)
+    sb = stability_bound(system, batch.alpha, batch.beta, K=K, M=system.mass_matrix(batch.initial))
+    if spec.dt == "auto":
+        return sb.dt_auto, sb
+    if spec.dt > sb.dt_limit:
+        c = int(np.argmin(sb.dt_critical))
+        raise UserError(f"{spec.where('dt', spec.dt)}: above the critical time step {sb.dt_limit:.6g} s of central "
+                        f"differences (omega_max <= {sb.omega_max:.6g} rad/s, {sb.which}, damping ratio "
+                        f"{sb.xi[c]:.3g} at omega_max in case {c}); use {spec.where('dt', SAFETY * sb.dt_limit)} "
+                        f"or less, or {spec.where('dt', 'auto')}")
+    return float(spec.dt), sb
+
+
+def n_steps_of(spec, dt: float) -> int:
+    n = int(round(spec.duration / dt))
+    if n < 1:
+        raise UserError(f"{spec.where('duration', spec.duration)}: shorter than one time step ({dt:.4g} s)")
+    return n
+
+
+def _config_diff(a, b, rtol: float = 1e-9) -> list:
+    """Keys whose values differ (numbers to ``rtol``: the modal frequencies behind the Rayleigh coefficients
+    and the time step come out of iterative solvers)."""
+
+    def same(x, y):
+        if isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+            return len(x) == len(y) and all(same(p, q) for p, q in zip(x, y))
+        if isinstance(x, (int, float)) and isinstance(y, (int, float)) and not isinstance(x, bool):
+            return x == y or abs(x - y) <= rtol * max(abs(x), abs(y))
+        return x == y
+
+    return sorted(k for k in set(a) | set(b) if not same(a.get(k), b.get(k)))
+
+
+def _wind_plugin(batch: Batch):
+    from taichi_flutter.time.self_excited import SelfExcitedForces
+
+    wd = batch.spec.wind
+    try:
+        return SelfExcitedForces(batch.model, batch.rf, batch.speeds(), rho=wd.air_density, group="deck",
+                                 frozen_amplitude=wd.frozen_amplitude, initial_amplitude=batch.tracker_start(),
+                                 reference_u=batch.initial.u)
+    except ValueError as exc:
+        raise UserError(f"{batch.spec.where('wind.rf', wd.rf)}: {exc}") from None
+
+
+def initial_state(batch: Batch, solver):
+    """The batch's initial states: the model's initial state plus each case's perturbation."""
+    state = solver.initial_state()
+    C = batch.n_cases
+    groups: dict = {}
+    for c, p in enumerate(batch.perturbations):
+        if p is not None:
+            groups.setdefault(p, []).append(c)
+    for p, members in groups.items():
+        amp = np.zeros(C)
+        amp[members] = p.amplitude
+        st = solver.initial_state(mode=p.mode, amplitude=amp, kind=p.kind, mode_dof=p.mode_dof, modes=batch.book.res)
+        for arr, src in ((state.u, st.u), (state.R, st.R), (state.v, st.v), (state.omega, st.omega)):
+            arr[members] = src[members]
+    return state
+
+
+def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress: bool = True,
+                 t_wall0: float | None = None) -> DriverResult:
+    """Integrate ``batch`` and write its results file ``out`` (atomically); checkpoints to
+    :func:`checkpoint_path` when the spec asks for them."""
+    from taichi_flutter.time import results as results_io
+    from taichi_flutter.time.explicit import ExplicitSolver
+
+    t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
+    log = log or (lambda msg: None)
+    spec, model, system = batch.spec, batch.model, batch.system
+    out, ckpt_path = Path(out), checkpoint_path(out)
+    if resume and not ckpt_path.is_file():
+        raise UserError(f"--resume: no checkpoint file {ckpt_path} (written by checkpoint_every)")
+    C = batch.n_cases
+    alpha, beta = batch.alpha, batch.beta
+    dt, sb = time_step(batch)  # before compiling: a refused dt fails fast
+    n_steps = n_steps_of(spec, dt)
+    specs = batch.recorder_specs
+    recorders = [make_recorder(s, model, dt, system.dofs.master_of, spec.where_recorder(s, k))
+                 for k, s in enumerate(specs)]
+    plugins = [_wind_plugin(batch)] if spec.wind is not None else []
+    config = {
+        "model_sha256": spec.model_sha256, "geometry": spec.geometry, "dt": dt, "n_cases": C,
+        "load_case": batch.load_case, "alpha": alpha.tolist(), "beta": beta.tolist(),
+        "speeds": [c.wind_speed for c in spec.cases],
+        "perturbations": [p.description if p else "none" for p in batch.perturbations],
+        "recorders": [[r.name, [list(c) for c in r.channels], r.every] for r in recorders],
+        "rf_sha256": spec.wind.rf_sha256 if spec.wind else None, "rho": spec.wind.air_density if spec.wind else None,
+        "frozen_amplitude": spec.wind.frozen_amplitude if spec.wind else None,
+        "damping_model": spec.damping_model,
+    }
+    wall_before, resumed_from, prev = 0.0, None, None
+    if resume:
+        prev, ckpt, prev_config = results_io.read_checkpoint(ckpt_path)
+        diff = _config_diff(config, prev_config)
+        if diff:
+            raise UserError(f"--resume: {ckpt_path} was written with other options or another model file "
+                            f"(differs: {', '.join(diff)}); rerun without --resume or with the same options")
+        # the checkpoint's own numbers (the modal frequencies behind alpha and beta vary with round-off)
+        config = prev_config
+        alpha, beta, dt = np.array(config["alpha"]), np.array(config["beta"]), float(config["dt"])
+        n_steps = int(round(spec.duration / dt))
+        if int(ckpt["state"].step) > n_steps:
+            raise UserError(f"--resume: the checkpoint is at t = {ckpt['state'].t:.6g} s, beyond "
+                            f"{spec.where('duration', spec.duration)}: give a duration of at least that")
+        wall_before = float(prev.attrs.get("wall_s_total", 0.0))
+        resumed_from = float(ckpt["state"].t)
+
+    bound, omega_bound = state_bounds(model)
+    extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
+    if extra:
+        import inspect
+
+        if "damping_model" not in inspect.signature(ExplicitSolver).parameters:
+            raise UserError(f"{spec.where('damping_model', spec.damping_model)}: this version's explicit solver has "
+                            f"no damping models (leave damping_model out: Rayleigh damping)")
+    try:
+        solver = ExplicitSolver(system, C, spec.geometry, load_case=batch.load_case, rayleigh=(alpha, beta),
+                                plugins=plugins, recorders=recorders, initial=batch.initial, arch=spec.arch,
+                                bound=bound, omega_bound=omega_bound, **extra)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        return _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev,
+                          ckpt if prev is not None else None, wall_before, resumed_from, t_wall0, log, progress)
+    finally:
+        solver.close()
+
+
+def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev, ckpt, wall_before,
+               resumed_from, t_wall0, log, progress) -> DriverResult:
+    from taichi_flutter.time import results as results_io
+    from taichi_flutter.time.progress import RunProgress
+
+    spec, C = batch.spec, batch.n_cases
+    solver.set_state(initial_state(batch, solver))
+    if prev is not None:
+        solver.restore(ckpt)
+        log(f"resuming from {ckpt_path} at t = {resumed_from:.6g} s (step {int(ckpt['state'].step)})")
+
+    step0 = solver.get_state().step if prev is not None else 0
+    remaining = n_steps - step0
+    log(f"{batch.model.name}: {C} cases, {spec.geometry}, dt = {dt:.6g} s (limit {sb.dt_limit:.6g} s), "
+        f"{n_steps} steps to t = {n_steps * dt:.6g} s" + (f", {remaining} to go" if prev is not None else ""))
+    log(solver.memory_report(remaining))
+    bar = RunProgress(n_steps, C, step0=step0, enabled=progress, label="run")
+    chunk = None
+    ck_steps = max(1, int(round(spec.checkpoint_every / dt))) if spec.checkpoint_every else None
+    if ck_steps:  # checkpoints fall between kernel launches: align the launches with them
+        if ck_steps <= solver.chunk:
+            chunk = ck_steps
+        else:
+            chunk = solver.chunk
+            ck_steps = max(1, int(round(ck_steps / chunk))) * chunk
+    next_ck = [((step0 // ck_steps) + 1) * ck_steps] if ck_steps else None
+    n_ckpt = [0]
+    run_t0 = time.perf_counter()
+
+    def snapshot(complete: bool):
+        steps = solver.get_state().step - step0
+        timing = Timing(wall_before + time.perf_counter() - t_wall0, time.perf_counter() - run_t0, steps * C)
+        return explicit_results(batch, solver, recorders, dt, n_steps, sb, timing, resumed_from, complete,
+                                earlier=prev.recorders if prev is not None else None)
+
+    def checkpoint():
+        res = snapshot(False)
+        S = solver.get_state().step
+        for rd in res.recorders.values():
+            keep = (S + rd.every - 1) // rd.every  # samples of steps < S (the next run records step S)
+            rd.t, rd.data = rd.t[:keep], rd.data[:, :keep]
+        results_io.write_checkpoint(ckpt_path, res, solver.checkpoint(), config)
+        n_ckpt[0] += 1
+
+    def callback(slv, done, total):
+        bar.update(step0 + done)
+        if ck_steps and step0 + done >= next_ck[0] and step0 + done < n_steps:
+            checkpoint()
+            while next_ck[0] <= step0 + done:
+                next_ck[0] += ck_steps
+
+    if remaining > 0:
+        try:
+            result = solver.run(remaining, dt, callback=callback, chunk=chunk)
+        finally:
+            bar.close()
+        insts = result.instabilities
+    else:
+        insts = solver.instabilities(dt)
+    if ck_steps:
+        checkpoint()  # the final state: a later resume with a longer duration extends the run
+    res = snapshot(True)
+    results_io.write_results(out, res)
+    warnings = [w for pl in plugins for w in getattr(pl, "extrapolation_warnings", lambda: [])()]
+    warnings += [str(i) for i in insts]
+    line = (f"{batch.model.name}: {C} cases x {remaining} steps in {res.attrs['run_wall_s']:.2f} s "
+            f"({res.attrs['case_steps_per_s']:.4g} case-steps/s; compile {solver.info.get('compile_s', 0):.1f} s); "
+            f"{len(insts)} unstable; results {out}")
+    return DriverResult(res, out, ckpt_path if ck_steps else None, n_ckpt[0], warnings, line=line)
