@@ -2,7 +2,7 @@
 (8 V-S-1 amplitudes x 2 damping ratios x 2 geometries: 4 batches of 8) on a
 LocalCluster of 1 and of 2 workers, the same sweep into two fresh OUTDIRs, the kernel cache warmed first.
 
-    python benchmarks/sweep_scaling.py --json OUT.json [--duration 2.0] [--workers 1 2]
+    python benchmarks/sweep_scaling.py --json OUT.json [--duration 0.2]
 
 JSON keys ``seconds_1_worker``, ``seconds_2_workers`` (wall clock of the sweep, including the cluster's
 start and each batch's subprocess start-up and kernel-cache load), ``efficiency`` =
@@ -48,7 +48,7 @@ def sweep_seconds(workers: int, duration: float, outdir: Path) -> tuple[float, d
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", required=True)
-    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--duration", type=float, default=0.2)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="sweep_scaling_"))
     try:

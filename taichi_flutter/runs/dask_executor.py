@@ -9,7 +9,8 @@ and compiles its kernels per process, and a Dask worker runs tasks in threads. T
   one BLAS/OpenMP thread, so that the workers of a machine do not oversubscribe its cores;
 * the shared offline kernel cache, ``TI_OFFLINE_CACHE_FILE_PATH`` (``backend.default_cache_dir()``: the
   variable when set, else ``.taichi_cache`` in the checkout), so the kernels compile once per machine;
-* for explicit batches ``--checkpoint-every`` (and ``--resume`` when the batch's checkpoint exists).
+* ``--resume`` when the batch's checkpoint exists (explicit batch specs carry ``checkpoint_every``), and
+  ``--processes`` = the worker's cores for implicit batches (one case per process, one Taichi thread each).
 
 A worker that dies, or a batch subprocess that is killed, fails the task; Dask runs it again elsewhere
 (``retries``; a dead worker's tasks are rescheduled by the scheduler), and the new attempt resumes from
@@ -30,9 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from taichi_flutter.errors import UserError
+from taichi_flutter.runs.executor import CaseFailed
+from taichi_flutter.runs.explicit_driver import checkpoint_path
 
 __all__ = ["BatchTask", "BatchOutcome", "BatchCrashed", "DaskExecutor", "run_batch", "batch_is_done",
-           "checkpoint_path", "machine_cores"]
+           "machine_cores"]
 
 THREADS_VAR = "TAICHI_FLUTTER_THREADS"
 """Taichi CPU threads per batch on a worker of an external cluster (default 1; set it in the job script)."""
@@ -49,7 +52,8 @@ class BatchTask:
     spec_sha256: str
     output: Path
     n_cases: int
-    checkpoint_every: float | None = None  # simulated s between checkpoints (explicit batches); None: none
+    implicit: bool = False      # implicit integrator: its cases in `threads` processes (--processes)
+    checkpointed: bool = False  # the spec has checkpoint_every: a retry resumes from the checkpoint
 
 
 @dataclass(frozen=True)
@@ -81,12 +85,6 @@ def machine_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def checkpoint_path(output: Path) -> Path:
-    """The checkpoint file ``run --checkpoint-every`` writes next to ``output`` (docs/results-file.md)."""
-    output = Path(output)
-    return output.with_suffix(".ckpt.h5") if output.suffix == ".h5" else output.with_name(output.name + ".ckpt.h5")
-
-
 def batch_is_done(output: Path, spec_sha256: str) -> tuple[bool, int]:
     """(whether ``output`` is a complete results file of the spec with this hash, its case-steps)."""
     import h5py
@@ -114,13 +112,13 @@ def _die_with_parent():  # pragma: no cover - runs in the child between fork and
         pass
 
 
-def batch_command(task: BatchTask, resume: bool) -> list:
+def batch_command(task: BatchTask, resume: bool, threads: int) -> list:
     cmd = [sys.executable, "-m", "taichi_flutter.cli", "run", "--spec", str(task.spec), "-o", str(task.output),
            "--quiet"]
-    if task.checkpoint_every is not None:
-        cmd += ["--checkpoint-every", repr(float(task.checkpoint_every))]
-        if resume:
-            cmd.append("--resume")
+    if task.implicit:
+        cmd += ["--processes", str(max(1, min(threads, task.n_cases)))]
+    if resume:
+        cmd.append("--resume")
     return cmd
 
 
@@ -136,23 +134,24 @@ def run_batch(task: BatchTask, threads: int | None = None) -> BatchOutcome:
     from taichi_flutter.backend import default_cache_dir
 
     env = dict(os.environ)
-    env.update({"TI_CPU_MAX_NUM_THREADS": str(max(1, int(threads))), "OMP_NUM_THREADS": "1",
+    env.update({"TI_CPU_MAX_NUM_THREADS": str(1 if task.implicit else max(1, int(threads))), "OMP_NUM_THREADS": "1",
                 "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                 "TI_OFFLINE_CACHE_FILE_PATH": default_cache_dir(), "TI_SKIP_VERSION_CHECK": "ON"})
-    resume = task.checkpoint_every is not None and checkpoint_path(task.output).is_file()
+    resume = task.checkpointed and checkpoint_path(task.output).is_file()
+    cmd = batch_command(task, resume, threads)
     log = task.output.with_suffix(".log")
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as fh:
         fh.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} on {os.uname().nodename} pid {os.getpid()}, "
                  f"{threads} Taichi threads{', resuming' if resume else ''}\n")
         fh.flush()
-        proc = subprocess.run(batch_command(task, resume), stdout=fh, stderr=subprocess.STDOUT, env=env,
+        proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
                               preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     wall = time.perf_counter() - t0
     if proc.returncode == 2:  # UserError: the same again on a retry
         return BatchOutcome(task.name, task.output, task.n_cases, 0, wall, 2, resume, error=_tail(log))
     if proc.returncode != 0:
-        raise BatchCrashed(f"batch {task.name}: `{' '.join(batch_command(task, resume))}` exited with "
+        raise BatchCrashed(f"batch {task.name}: `{' '.join(cmd)}` exited with "
                            f"{proc.returncode}; log {log}:\n{_tail(log)}")
     done, steps = batch_is_done(task.output, task.spec_sha256)
     if not done:
@@ -226,22 +225,38 @@ class DaskExecutor:
         services = self.client.scheduler_info().get("services", {})
         return self.client.dashboard_link if "dashboard" in services else None
 
-    def run(self, tasks: list[BatchTask], on_done=None) -> list[BatchOutcome]:
-        """Run ``tasks``; ``on_done(outcome)`` as each finishes. Outcomes in the order of ``tasks``; a batch
-        that still crashes after the retries is an outcome with ``error`` (the others go on)."""
+    def map_cases(self, fn, items, *, label: str = "run", on_done=None) -> list:
+        """``[fn(item) or CaseFailed for item in items]`` in item order (the run layer's Executor interface),
+        each item a Dask task with ``retries``; ``on_done(index, result)`` as each finishes."""
         from distributed import as_completed
 
-        futures = {self.client.submit(run_batch, t, self.threads, retries=self.retries, pure=False,
-                                      key=f"batch-{t.name}-{t.spec_sha256[:12]}-{time.time_ns()}"): t
-                   for t in tasks}
+        items = list(items)
+        futures = {self.client.submit(fn, item, retries=self.retries, pure=False,
+                                      key=f"{label}-{i}-{time.time_ns()}"): i for i, item in enumerate(items)}
         out = {}
         for fut in as_completed(list(futures)):
-            t = futures[fut]
+            i = futures[fut]
             try:
                 res = fut.result()
-            except Exception as exc:  # noqa: BLE001 - crashed after the retries, or KilledWorker
-                res = BatchOutcome(t.name, t.output, t.n_cases, 0, 0.0, -1, error=f"{type(exc).__name__}: {exc}")
-            out[t.name] = res
+            except Exception as exc:  # noqa: BLE001 - failed after the retries, or KilledWorker
+                res = CaseFailed(i, f"{type(exc).__name__}: {exc}")
+            out[i] = res
             if on_done is not None:
-                on_done(res)
-        return [out[t.name] for t in tasks]
+                on_done(i, res)
+        return [out[i] for i in range(len(items))]
+
+    def run_batches(self, tasks: list[BatchTask], on_done=None) -> list[BatchOutcome]:
+        """Run the batches (:func:`run_batch` on the workers); ``on_done(outcome)`` as each finishes. A batch
+        that still crashes after the retries is an outcome with ``error`` (the others go on)."""
+        import functools
+
+        def outcome(i, res):
+            if isinstance(res, CaseFailed):
+                t = tasks[i]
+                res = BatchOutcome(t.name, t.output, t.n_cases, 0, 0.0, -1, error=res.error)
+            return res
+
+        done = (lambda i, res: on_done(outcome(i, res))) if on_done is not None else None
+        results = self.map_cases(functools.partial(run_batch, threads=self.threads), tasks, label="batch",
+                                 on_done=done)
+        return [outcome(i, r) for i, r in enumerate(results)]

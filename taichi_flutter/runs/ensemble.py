@@ -14,8 +14,8 @@ with the same variables. Each group carries the per-case coordinates (``wind_spe
 ``case_in_batch``, ``model_sha256``, ``dt``, ``unstable`` and the per-case parameters every batch has) and
 the channel coordinates of the results file (``channel_label``, ``channel_units``, ...).
 
-Batches stack along ``case`` only when they share each recorder's sampling grid (the same sample times,
-bitwise) and channels; otherwise :func:`build_ensemble` refuses, naming the two batch files and what
+Batches stack along ``case`` only when they share each recorder's sampling grid (the same sample times, to
+round-off: :data:`GRID_RTOL`; the ensemble's ``time`` is the first batch's) and channels; otherwise :func:`build_ensemble` refuses, naming the two batch files and what
 differs (a sweep with ``--dt auto`` over geometries whose critical steps differ: give ``--dt``).
 """
 
@@ -91,6 +91,21 @@ def _per_case(batch: _Batch) -> dict:
     }
 
 
+GRID_RTOL = 1e-6
+"""Sample times of two batches are one grid when they agree to this fraction of the sampling interval: the
+solver accumulates time per kernel-launch segment (checkpoints split a run into segments), so the same
+steps can carry times that differ in the last bits (measured: 1.4e-17 s at dt = 8.4e-5 s)."""
+
+
+def same_grid(t0, t1) -> bool:
+    t0, t1 = np.asarray(t0), np.asarray(t1)
+    if t0.shape != t1.shape:
+        return False
+    if t0.size < 2:
+        return bool(np.array_equal(t0, t1))
+    return bool(np.abs(t0 - t1).max() <= GRID_RTOL * float(np.min(np.diff(t0))))
+
+
 def _check_grids(batches: list[_Batch]) -> list[str]:
     """The recorder names common to all batches, after checking each shares its sampling grid and channels."""
     ref = batches[0]
@@ -104,7 +119,7 @@ def _check_grids(batches: list[_Batch]) -> list[str]:
             if r0.labels != r1.labels:
                 raise UserError(f"ensemble: recorder {name!r}: {ref.path} records {r0.labels} but {b.path} "
                                 f"records {r1.labels}: the batches need the same channels")
-            if not np.array_equal(r0.t, r1.t):
+            if not same_grid(r0.t, r1.t):
                 def grid(r):
                     step = (r.t[1] - r.t[0]) if len(r.t) > 1 else float("nan")
                     return f"{len(r.t)} samples, {r.t[0]:.9g} to {r.t[-1]:.9g} s, every {step:.9g} s"

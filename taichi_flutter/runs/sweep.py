@@ -247,7 +247,8 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
     outcomes, workers = {}, 0
     if todo:
         tasks = [BatchTask(b.name, b.spec_path, b.spec.sha256(), b.output, b.n_cases,
-                           b.spec.checkpoint_every) for b in todo]
+                           implicit=b.spec.integrator.implicit, checkpointed=b.spec.checkpoint_every is not None)
+                 for b in todo]
         with DaskExecutor(workers=opts.workers, scheduler=opts.scheduler) as ex:
             workers = ex.workers
             if ex.dashboard:
@@ -259,7 +260,7 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
                 outcomes[o.name] = o
                 progress.batch_done(o.n_cases, o.case_steps, failed=not o.ok)
 
-            ex.run(tasks, on_done=done)
+            ex.run_batches(tasks, on_done=done)
         progress.close()
     finished = [b for b in batches if b.name not in outcomes or outcomes[b.name].ok]
     ensemble = None

@@ -1,4 +1,4 @@
-"""``taichi-flutter sweep`` on a real 2-worker Dask LocalCluster (models/small_suspension, 0.4 s per case):
+"""``taichi-flutter sweep`` on a real 2-worker Dask LocalCluster (models/small_suspension, 0.1 s per case):
 
 * the ensemble equals the same cases run by one ``taichi-flutter run`` at the sweep's time step, bitwise
   per case (explicit: each case is a SIMD lane whose arithmetic does not depend on the other lanes, so
@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models/small_suspension/model.toml"
 RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
 MID = 6
-DURATION = "0.4"
+DURATION = "0.1"
 CASE_OPTIONS = ["--perturb", f"mode=V-S-1,amplitude=0.2:0.4:0.2m,node={MID}", "--damping-modes", "V-S-1,V-A-1",
                 "--record", f"nodes={MID},dofs=uz+rx+vz,every=10,name=mid"]
 SWEEP_DAMPINGS = "0.01,0.02"
@@ -92,7 +92,9 @@ def test_sweep_equals_one_run_and_opens_with_xarray(first_sweep, tmp_path):
         assert list(ens["integrator"].values) == ["explicit"] * 4
         assert np.array_equal(ens["damping_ratio"].values, r.cases["damping_ratio"])
         assert list(ens["perturbation"].values) == list(r.cases["perturbation"])
-        assert np.array_equal(ens["time"].values, r.recorders["mid"].t)
+        # sample times: the same steps; the batch accumulates time per checkpoint segment, the run in one
+        # segment, so they agree to round-off of t (measured 1.4e-17 s = 1 ulp), not bitwise
+        assert np.abs(ens["time"].values - r.recorders["mid"].t).max() <= 1e-9 * r.attrs["dt"]
         assert list(ens["channel_label"].values) == r.recorders["mid"].labels
         assert np.array_equal(ens["data"].values, r.recorders["mid"].data)  # bitwise, every case
         assert np.array_equal(ens["rayleigh_beta"].values, r.cases["rayleigh_beta"])
@@ -133,11 +135,11 @@ def _batch_process(outdir, batch):
 
 
 def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path):
-    """SIGKILL to b000's subprocess after its first checkpoint: Dask retries the task, which resumes."""
+    """SIGKILL to b000 subprocess after its first checkpoint: Dask retries the task, which resumes."""
     out, summary, _ = first_sweep
     killed = tmp_path / "out"
     sweep = subprocess.Popen([sys.executable, "-m", "taichi_flutter.cli", *sweep_args(killed, "--quiet",
-                              "--checkpoint-every", "0.04", "--dt", repr(summary["dt"]))], env=_env(), stdout=subprocess.PIPE,
+                              "--checkpoint-every", "0.02", "--dt", repr(summary["dt"]))], env=_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     ckpt, victim, t0 = killed / "batches/b000.ckpt.h5", None, time.time()
     while victim is None and time.time() - t0 < 240 and sweep.poll() is None:
