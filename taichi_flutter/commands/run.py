@@ -80,32 +80,15 @@ def run(args):
     if args.processes is not None and not implicit:
         raise UserError(f"--processes {args.processes}: applies to the implicit integrators only (give --integrator "
                         f"newmark|hht|generalized-alpha)")
-    if implicit and args.resume:
-        raise UserError(f"--resume: not available with {spec.where('integrator.name')} {spec.integrator.name} "
-                        f"(implicit runs write no checkpoints)")
     if args.processes is not None and args.processes < 1:
         raise UserError(f"--processes {args.processes}: must be at least 1")
-    from taichi_flutter.runs.batch import prepare
+    from taichi_flutter.runs.driver import run_spec
+    from taichi_flutter.runs.executor import LocalExecutor
     from taichi_flutter.runs.summary import run_summary
 
-    if not implicit:
-        from taichi_flutter.runs.explicit_driver import checkpoint_path
-
-        if args.resume and not checkpoint_path(args.output).is_file():
-            raise UserError(f"--resume: no checkpoint file {checkpoint_path(args.output)} (written by "
-                            f"--checkpoint-every)")
-    batch = prepare(spec)
-    if implicit:
-        from taichi_flutter.runs.executor import LocalExecutor
-        from taichi_flutter.runs.implicit_driver import run_implicit
-
-        ex = LocalExecutor(args.processes, progress=not args.quiet, stream=sys.stderr)
-        result = run_implicit(batch, args.output, executor=ex, log=log, progress=not args.quiet, t_wall0=t_wall0)
-    else:
-        from taichi_flutter.runs.explicit_driver import run_explicit
-
-        result = run_explicit(batch, args.output, resume=args.resume, log=log, progress=not args.quiet,
-                              t_wall0=t_wall0)
+    executor = LocalExecutor(args.processes, progress=not args.quiet, stream=sys.stderr) if implicit else None
+    result = run_spec(spec, args.output, resume=args.resume, executor=executor, log=log, progress=not args.quiet,
+                      t_wall0=t_wall0)
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     log(result.line)

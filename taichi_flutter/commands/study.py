@@ -54,7 +54,9 @@ def register(sub):
     p.add_argument("--rho", type=float, default=1.225, help="air density (kg/m^3)")
     p.add_argument("--reuse", action="store_true",
                    help="take each time-domain batch from its results file in OUTDIR when it was run with the same "
-                        "model, aerodynamics and settings (re-analysis; resuming an interrupted study)")
+                        "run spec (re-analysis), or resume it from its checkpoint (an interrupted study)")
+    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
+                   help="simulated seconds between the checkpoints of a time-domain batch (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.set_defaults(func=run)
     return p
@@ -88,7 +90,7 @@ def run(args) -> int:
                           branch=args.branch, duration=duration, perturbation_deg=args.perturbation,
                           amplitudes_deg=parse_range(args.amplitudes, "--amplitudes"), rho=args.rho,
                           n_modes=args.modes, quick=args.quick, start=start, start_factor=start_factor,
-                          damped_speeds=damped, reuse=args.reuse)
+                          damped_speeds=damped, reuse=args.reuse, checkpoint_every=args.checkpoint_every)
         summary = run_study(cfg, args.out, progress=not args.no_progress)
     except (ValueError, KeyError) as exc:
         raise UserError(str(exc)) from None

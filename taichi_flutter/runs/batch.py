@@ -106,8 +106,33 @@ def stability_stiffness(system, state, geometry: str, f_dead):
     return system.tangent(state, geometry, f_ext=f_dead)
 
 
-def prepare(spec: RunSpec) -> Batch:
-    """Load the model (and RF), start the backend, resolve modes, damping and perturbations (UserError)."""
+def n_steps_of(spec, dt: float) -> int:
+    """Steps of the batch at time step ``dt``: round(duration / dt), at least one (UserError)."""
+    n = int(round(spec.duration / dt))
+    if n < 1:
+        raise UserError(f"{spec.where('duration', spec.duration)}: shorter than one time step ({dt:.4g} s)")
+    return n
+
+
+def stability_of(system, state, geometry: str, f_dead, alpha, beta):
+    """The explicit stability bound (:func:`taichi_flutter.time.explicit_stability.stability_bound`) of cases
+    with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ..."""
+    from taichi_flutter.time.explicit_stability import stability_bound
+
+    K = stability_stiffness(system, state, geometry, f_dead)
+    return stability_bound(system, np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float), K=K,
+                           M=system.mass_matrix(state))
+
+
+def default_load_case(model) -> str | None:
+    """``dead`` where the model has that load case and a saved initial state (in equilibrium with it)."""
+    return "dead" if ("dead" in model.load_cases and model.initial_displacement is not None) else None
+
+
+def prepare(spec: RunSpec, modes=None) -> Batch:
+    """Load the model (and RF), start the backend, resolve modes, damping and perturbations (UserError).
+    ``modes``: a ModalResult computed elsewhere to resolve mode names and shapes in (default: the batch's
+    own, :class:`~taichi_flutter.runs.modes.ModeBook`)."""
     from taichi_flutter import __version__, backend
     from taichi_flutter.fem.damping import rayleigh_coefficients
     from taichi_flutter.fem.state import StructuralState
@@ -129,17 +154,18 @@ def prepare(spec: RunSpec) -> Batch:
     system = StructuralSystem(model)
     load_case = spec.load_case
     if load_case is None:
-        load_case = "dead" if ("dead" in model.load_cases and model.initial_displacement is not None) else None
+        load_case = default_load_case(model)
     elif load_case not in model.load_cases:
         raise UserError(f"{w('load_case', load_case)}: no such load case (defined: "
                         f"{', '.join(model.load_cases) or 'none'})")
     initial = StructuralState.initial(model)
     system.dofs.place_slaves(initial)
     f_dead = system.external_force(load_case)
-    book = ModeBook(system, initial, spec.geometry, f_dead if load_case else None, spec.modes)
+    book = (ModeBook(system, initial, spec.geometry, f_dead if load_case else None, spec.modes) if modes is None
+            else ModeBook.fixed(system, initial, modes))
 
     cases = spec.cases
-    needs_modes = spec.damping_modes is not None or any(c.damping_ratio for c in cases)
+    needs_modes = spec.damping_modes is not None or any(c.damping_ratio and c.rayleigh_alpha is None for c in cases)
     damp_modes, ab = None, {}
     if needs_modes:
         names = spec.damping_modes or DEFAULT_DAMPING_MODES
@@ -147,14 +173,14 @@ def prepare(spec: RunSpec) -> Batch:
             f"{','.join(names)} (default)"
         damp_modes = [book.resolve(nm, opt) for nm in names]
         w1, w2 = (float(book.res.omega[j]) for j in damp_modes)
-        for x in sorted({c.damping_ratio for c in cases if c.damping_ratio is not None}):
+        for x in sorted({c.damping_ratio for c in cases if c.damping_ratio is not None and c.rayleigh_alpha is None}):
             try:
                 ab[x] = rayleigh_coefficients(w1, w2, x, x)
             except ValueError as exc:
                 raise UserError(f"{opt}: {exc}") from None
-    alpha = np.array([c.rayleigh_alpha if c.damping_ratio is None else ab.get(c.damping_ratio, (0.0, 0.0))[0]
+    alpha = np.array([c.rayleigh_alpha if c.rayleigh_alpha is not None else ab.get(c.damping_ratio, (0.0, 0.0))[0]
                       for c in cases], dtype=float)
-    beta = np.array([c.rayleigh_beta if c.damping_ratio is None else ab.get(c.damping_ratio, (0.0, 0.0))[1]
+    beta = np.array([c.rayleigh_beta if c.rayleigh_beta is not None else ab.get(c.damping_ratio, (0.0, 0.0))[1]
                      for c in cases], dtype=float)
 
     deck = deck_nodes(model)

@@ -58,8 +58,9 @@ class Case:
     """One case of a batch.
 
     wind_speed : mean wind speed (m/s), None without wind
-    damping_ratio : Rayleigh damping ratio at the batch's two damping modes, None when the Rayleigh
-        coefficients are given directly (``rayleigh_alpha``, ``rayleigh_beta``)
+    damping_ratio : Rayleigh damping ratio at the batch's two damping modes; None when the Rayleigh
+        coefficients are given directly (``rayleigh_alpha``, ``rayleigh_beta``); with them, the nominal
+        ratio they were computed for (recorded, not used)
     rayleigh_alpha, rayleigh_beta : 1/s and s, or None (from ``damping_ratio``; 0 and 0 for an undamped
         case without damping modes)
     perturbation : :class:`Perturbation` or None (the initial state)
@@ -81,16 +82,14 @@ class Case:
         given = (self.rayleigh_alpha is not None, self.rayleigh_beta is not None)
         if given[0] != given[1]:
             return "give both rayleigh_alpha and rayleigh_beta, or neither"
+        if self.damping_ratio is not None and not 0.0 <= self.damping_ratio < 1.0:
+            return f"damping_ratio {self.damping_ratio!r} must be in [0, 1)"
         if given[0]:
-            if self.damping_ratio is not None:
-                return "give either damping_ratio or rayleigh_alpha/rayleigh_beta, not both"
             if not (min(self.rayleigh_alpha, self.rayleigh_beta) >= 0 and
                     math.isfinite(self.rayleigh_alpha + self.rayleigh_beta)):
                 return f"rayleigh ({self.rayleigh_alpha!r}, {self.rayleigh_beta!r}): must be non-negative"
         elif self.damping_ratio is None:
             return "no damping: give damping_ratio or rayleigh_alpha and rayleigh_beta"
-        elif not 0.0 <= self.damping_ratio < 1.0:
-            return f"damping_ratio {self.damping_ratio!r} must be in [0, 1)"
         if self.start not in START_KINDS:
             return f"start {self.start!r}: use {' or '.join(START_KINDS)}"
         if self.perturbation is not None:

@@ -13,26 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter.errors import UserError
-from taichi_flutter.runs.batch import Batch, stability_stiffness, state_bounds
+from taichi_flutter.runs.batch import Batch, n_steps_of, stability_of, state_bounds
 from taichi_flutter.runs.recorders import make_recorder
-from taichi_flutter.runs.results_builder import Timing, explicit_results
-
-
-@dataclass
-class DriverResult:
-    """What a driver hands back: the results written to ``path``, the checkpoint file (or None) and how many
-    checkpoints were written, the warnings to show (one line each), and extra JSON summary keys."""
-
-    results: object
-    path: Path
-    checkpoint: Path | None = None
-    checkpoints_written: int = 0
-    warnings: list = field(default_factory=list)
-    summary_extra: dict = field(default_factory=dict)
-    line: str = ""
-    """The closing report line (stdout)."""
-    failures: list = field(default_factory=list)
-    """:class:`~taichi_flutter.runs.results_builder.CaseFailure` of the cases that stopped (implicit)."""
+from taichi_flutter.runs.results_builder import DriverResult, Timing, explicit_results
 
 
 def checkpoint_path(out) -> Path:
@@ -41,14 +24,34 @@ def checkpoint_path(out) -> Path:
     return out.with_name(out.name + ".ckpt.h5") if out.suffix != ".h5" else out.with_suffix(".ckpt.h5")
 
 
+def require_checkpoint(out) -> Path:
+    """The checkpoint file of results file ``out``; UserError when there is none."""
+    path = checkpoint_path(out)
+    if not path.is_file():
+        raise UserError(f"--resume: no checkpoint file {path} (written by --checkpoint-every)")
+    return path
+
+
+def checkpoint_spec_sha256(out) -> str | None:
+    """The spec hash of the checkpoint of results file ``out`` (None: no readable checkpoint)."""
+    from taichi_flutter.time.results import read_checkpoint
+
+    path = checkpoint_path(out)
+    if not path.is_file():
+        return None
+    try:
+        return read_checkpoint(path)[0].attrs.get("spec_sha256")
+    except Exception:  # noqa: BLE001 - an unreadable checkpoint is no checkpoint
+        return None
+
+
 def time_step(batch: Batch):
     """(dt, stability bound) of the batch: ``dt='auto'`` is the bound's ``dt_auto``; a given step above the
     critical one is refused (UserError naming the field)."""
-    from taichi_flutter.time.explicit_stability import SAFETY, stability_bound
+    from taichi_flutter.time.explicit_stability import SAFETY
 
-    spec, system = batch.spec, batch.system
-    K = stability_stiffness(system, batch.initial, spec.geometry, batch.f_dead)
-    sb = stability_bound(system, batch.alpha, batch.beta, K=K, M=system.mass_matrix(batch.initial))
+    spec = batch.spec
+    sb = stability_of(batch.system, batch.initial, spec.geometry, batch.f_dead, batch.alpha, batch.beta)
     if spec.dt == "auto":
         return sb.dt_auto, sb
     if spec.dt > sb.dt_limit:
@@ -58,13 +61,6 @@ def time_step(batch: Batch):
                         f"{sb.xi[c]:.3g} at omega_max in case {c}); use {spec.where('dt', SAFETY * sb.dt_limit)} "
                         f"or less, or {spec.where('dt', 'auto')}")
     return float(spec.dt), sb
-
-
-def n_steps_of(spec, dt: float) -> int:
-    n = int(round(spec.duration / dt))
-    if n < 1:
-        raise UserError(f"{spec.where('duration', spec.duration)}: shorter than one time step ({dt:.4g} s)")
-    return n
 
 
 def _config_diff(a, b, rtol: float = 1e-9) -> list:
@@ -111,9 +107,15 @@ def initial_state(batch: Batch, solver):
 
 
 def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress: bool = True,
-                 t_wall0: float | None = None) -> DriverResult:
+                 t_wall0: float | None = None, start=None, on_progress=None, attrs: dict | None = None) -> DriverResult:
     """Integrate ``batch`` and write its results file ``out`` (atomically); checkpoints to
-    :func:`checkpoint_path` when the spec asks for them."""
+    :func:`checkpoint_path` when the spec asks for them.
+
+    log : callable(str) for the report lines (default: none); progress : the progress line on a terminal
+    start : callable(solver, plugins, state) -> ExplicitState: the initial state of a fresh run after the
+        perturbations (the study's LCO starts, cases with ``start = "lco"``); not called on resume
+    on_progress : callable(steps_done, n_steps) after every kernel launch (instead of the progress line)
+    attrs : extra root attributes of the results file (e.g. a title)"""
     from taichi_flutter.time import results as results_io
     from taichi_flutter.time.explicit import ExplicitSolver
 
@@ -121,8 +123,12 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     log = log or (lambda msg: None)
     spec, model, system = batch.spec, batch.model, batch.system
     out, ckpt_path = Path(out), checkpoint_path(out)
-    if resume and not ckpt_path.is_file():
-        raise UserError(f"--resume: no checkpoint file {ckpt_path} (written by checkpoint_every)")
+    if resume:
+        require_checkpoint(out)
+    lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
+    if lco and start is None:
+        raise UserError(f"{spec.origin or 'cases'}: cases[{lco[0]}]: start 'lco' needs the frequency-domain LCO "
+                        f"motion, which `taichi-flutter study` computes: a run spec alone starts from a perturbation")
     C = batch.n_cases
     alpha, beta = batch.alpha, batch.beta
     dt, sb = time_step(batch)  # before compiling: a refused dt fails fast
@@ -173,19 +179,30 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     try:
+        hooks = _Hooks(start, on_progress, dict(attrs or {}))
         return _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev,
-                          ckpt if prev is not None else None, wall_before, resumed_from, t_wall0, log, progress)
+                          ckpt if prev is not None else None, wall_before, resumed_from, t_wall0, log, progress, hooks)
     finally:
         solver.close()
 
 
+@dataclass
+class _Hooks:
+    start: object
+    on_progress: object
+    attrs: dict
+
+
 def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev, ckpt, wall_before,
-               resumed_from, t_wall0, log, progress) -> DriverResult:
+               resumed_from, t_wall0, log, progress, hooks) -> DriverResult:
     from taichi_flutter.time import results as results_io
     from taichi_flutter.time.progress import RunProgress
 
     spec, C = batch.spec, batch.n_cases
-    solver.set_state(initial_state(batch, solver))
+    state = initial_state(batch, solver)
+    if hooks.start is not None and prev is None:
+        state = hooks.start(solver, plugins, state)
+    solver.set_state(state)
     if prev is not None:
         solver.restore(ckpt)
         log(f"resuming from {ckpt_path} at t = {resumed_from:.6g} s (step {int(ckpt['state'].step)})")
@@ -194,8 +211,10 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
     remaining = n_steps - step0
     log(f"{batch.model.name}: {C} cases, {spec.geometry}, dt = {dt:.6g} s (limit {sb.dt_limit:.6g} s), "
         f"{n_steps} steps to t = {n_steps * dt:.6g} s" + (f", {remaining} to go" if prev is not None else ""))
-    log(solver.memory_report(remaining))
-    bar = RunProgress(n_steps, C, step0=step0, enabled=progress, label="run")
+    memory = solver.memory_report(remaining)
+    log(memory)
+    hooks.attrs.setdefault("memory_report", memory)
+    bar = RunProgress(n_steps, C, step0=step0, enabled=progress and hooks.on_progress is None, label="run")
     chunk = None
     ck_steps = max(1, int(round(spec.checkpoint_every / dt))) if spec.checkpoint_every else None
     if ck_steps:  # checkpoints fall between kernel launches: align the launches with them
@@ -210,7 +229,13 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
 
     def snapshot(complete: bool):
         steps = solver.get_state().step - step0
-        timing = Timing(wall_before + time.perf_counter() - t_wall0, time.perf_counter() - run_t0, steps * C)
+        extra = dict(hooks.attrs)
+        if plugins:
+            import json
+
+            extra["self_excited_warnings_json"] = json.dumps(
+                [w for pl in plugins for w in getattr(pl, "extrapolation_warnings", lambda: [])()])
+        timing = Timing(wall_before + time.perf_counter() - t_wall0, time.perf_counter() - run_t0, steps * C, extra)
         return explicit_results(batch, solver, recorders, dt, n_steps, sb, timing, resumed_from, complete,
                                 earlier=prev.recorders if prev is not None else None)
 
@@ -225,6 +250,8 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
 
     def callback(slv, done, total):
         bar.update(step0 + done)
+        if hooks.on_progress is not None:
+            hooks.on_progress(step0 + done, n_steps)
         if ck_steps and step0 + done >= next_ck[0] and step0 + done < n_steps:
             checkpoint()
             while next_ck[0] <= step0 + done:

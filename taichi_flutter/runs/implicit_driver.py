@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_flutter.runs.batch import Batch, state_bounds
+from taichi_flutter.errors import UserError
+from taichi_flutter.runs.batch import Batch, n_steps_of, state_bounds
 from taichi_flutter.runs.executor import CaseFailed, Executor, LocalExecutor
-from taichi_flutter.runs.explicit_driver import DriverResult, n_steps_of
 from taichi_flutter.runs.recorders import make_recorder
-from taichi_flutter.runs.results_builder import CaseFailure, Timing, implicit_results
+from taichi_flutter.runs.results_builder import CaseFailure, DriverResult, Timing, implicit_results
 
 
 @dataclass(frozen=True)
@@ -260,6 +260,10 @@ def run_implicit(batch: Batch, out, *, executor: Executor | None = None, log=Non
     t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
     log = log or (lambda msg: None)
     spec, model = batch.spec, batch.model
+    lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
+    if lco:
+        raise UserError(f"{spec.origin or 'cases'}: cases[{lco[0]}]: start 'lco' is an explicit-driver start (the "
+                        f"study's); the implicit integrators start from a perturbation")
     executor = executor or LocalExecutor(progress=progress)
     dt = float(spec.dt)
     n_steps = n_steps_of(spec, dt)

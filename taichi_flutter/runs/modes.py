@@ -22,6 +22,20 @@ class ModeBook:
         self.n_max = max(1, min(MAX_MODES, system.dofs.n_free - 2))
         self.res, self.labels = None, []
 
+    @classmethod
+    def fixed(cls, system, state, modes) -> "ModeBook":
+        """A book of modes computed elsewhere (a :class:`~taichi_flutter.fem.modal.ModalResult`; the study: the
+        frequency-domain problem's, so both domains perturb along the same shapes): never recomputed."""
+        book = cls(system, state, "stress-stiffening", None, len(modes.omega))
+        book.res, book.n_max = modes, len(modes.omega)
+        try:
+            from taichi_flutter.analysis.mode_labels import label_modes
+
+            book.labels = list(label_modes(system.model, modes))
+        except Exception:  # noqa: BLE001 - labels are a convenience
+            book.labels = [None] * book.n_max
+        return book
+
     def _compute(self, n):
         from taichi_flutter.analysis.mode_labels import label_modes
         from taichi_flutter.fem.modal import modal_analysis

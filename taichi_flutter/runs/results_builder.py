@@ -32,6 +32,23 @@ class CaseFailure:
 
 
 @dataclass
+class DriverResult:
+    """What a driver hands back: the results written to ``path``, the checkpoint file (or None) and how many
+    checkpoints were written, the warnings to show (one line each), and extra JSON summary keys."""
+
+    results: object
+    path: Path
+    checkpoint: Path | None = None
+    checkpoints_written: int = 0
+    warnings: list = field(default_factory=list)
+    summary_extra: dict = field(default_factory=dict)
+    line: str = ""
+    """The closing report line (stdout)."""
+    failures: list = field(default_factory=list)
+    """:class:`~taichi_flutter.runs.results_builder.CaseFailure` of the cases that stopped (implicit)."""
+
+
+@dataclass
 class Timing:
     """Wall-clock seconds of a run: since the command started (plus earlier pieces of a resumed run) and of
     the integration itself; the steps integrated (all cases) in that time."""

@@ -248,9 +248,6 @@ def check_spec(spec: RunSpec) -> RunSpec:
         if c.wind_speed is not None and spec.wind is None:
             raise UserError(f"{spec.origin or 'cases'}: cases[{i}]: wind_speed {c.wind_speed:g} needs a [wind] table "
                             f"(the RF model)" if spec.origin else "--speeds needs --rf (the aerodynamic model)")
-        if c.start == "lco":
-            raise UserError(f"{spec.origin or 'cases'}: cases[{i}]: start 'lco' needs the frequency-domain LCO "
-                            f"motion, which `taichi-flutter study` computes: a run spec starts from a perturbation")
     if spec.wind is not None:
         if not spec.cases.has_wind() or not all(c.wind_speed is not None for c in spec.cases):
             raise UserError(f"{w('wind.rf', spec.wind.rf)}: every case needs a wind speed with an RF model"

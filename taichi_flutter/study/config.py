@@ -37,7 +37,8 @@ class StudyConfig:
         12 and 50 samples per cycle of the branch's structural frequency)
     work_speed : wind speed whose aerodynamic work per harmonic is computed (default: the highest)
     reuse : take a batch from its results file in the output directory when that file was run with the
-        same model, aerodynamics and settings (re-analysis, or a study resumed after an interruption)
+        same run spec (re-analysis), or resume it from its checkpoint (a study interrupted inside a batch)
+    checkpoint_every : simulated seconds between a batch's checkpoints (``results_*.ckpt.h5``)
     """
 
     model_path: str
@@ -60,6 +61,7 @@ class StudyConfig:
     work_speed: float | None = None
     quick: bool = False
     reuse: bool = False
+    checkpoint_every: float = 60.0
 
     def __post_init__(self):
         self.speeds = np.atleast_1d(np.asarray(self.speeds, dtype=float))
@@ -88,6 +90,8 @@ class StudyConfig:
             raise ValueError(f"give two Rayleigh modes, got {self.rayleigh_modes!r}")
         if np.any(self.amplitudes_deg <= 0) or np.any(np.diff(self.amplitudes_deg) <= 0):
             raise ValueError("amplitudes must be positive and ascending")
+        if not self.checkpoint_every > 0:
+            raise ValueError(f"checkpoint interval {self.checkpoint_every!r} s must be > 0")
         if self.work_speed is None:
             self.work_speed = float(self.speeds[-1])
 
@@ -119,4 +123,5 @@ class StudyConfig:
                 "damped_speeds": None if self.damped_speeds is None else self.damped_speeds.tolist(),
                 "amplitudes_deg": self.amplitudes_deg.tolist(),
                 "deck_rate_hz": self.deck_rate, "mid_rate_hz": self.mid_rate, "rho": self.rho,
-                "work_speed": self.work_speed, "quick": self.quick, "reuse": self.reuse}
+                "work_speed": self.work_speed, "quick": self.quick, "reuse": self.reuse,
+                "checkpoint_every_s": self.checkpoint_every}

@@ -43,6 +43,18 @@ class StudyProgress:
             self.stream.write("\n")
 
 
+def rf_file(aero_path: str, rf, outdir: Path) -> str:
+    """The RF model's TOML file: ``aero_path`` itself, or the model fitted to an FD table written to
+    ``OUTDIR/rf_fitted.toml`` (a run spec names its RF model by file and SHA-256)."""
+    if Path(aero_path).suffix.lower() == ".toml":
+        return str(aero_path)
+    from taichi_flutter.aero.rational_function import save_rf_toml
+
+    path = outdir / "rf_fitted.toml"
+    save_rf_toml(path, rf, header=f"fitted by taichi-flutter study to {aero_path}")
+    return str(path)
+
+
 def load_rf(aero_path: str, log=print):
     """An RF model from ``.toml``, or fitted to an FD table ``.csv`` (2 shared lags, A3, quasi-steady
     constraints: the shipped set's settings)."""
@@ -65,7 +77,8 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.study import figures as fg
     from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run, spectrogram
-    from taichi_flutter.study.time_cases import _auto_dt, _lco_at, batch_path, load_time_run, merge_runs, time_case
+    from taichi_flutter.study.time_cases import (auto_dt, batch_path, lco_at, load_time_run, merge_runs, plan_batch,
+                                                 study_load_case, time_case)
 
     log = log or (lambda s: print(s, file=sys.stderr))
     t_start = time.perf_counter()
@@ -74,8 +87,9 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     backend.init()
     model = load_model(config.model_path)
     rf = load_rf(config.aero_path, log)
+    rf_path = rf_file(config.aero_path, rf, out)
     B = float(model.metadata.get("bridge", {}).get("deck_width", rf.B)) if isinstance(model.metadata, dict) else rf.B
-    lc = "dead" if "dead" in model.load_cases else None
+    lc = study_load_case(model)
     est_fd = 60.0 * len(config.dampings)
     log(f"study of {model.name}: frequency domain first (~{est_fd / 60:.0f} min), then the time domain")
     bar = StudyProgress(est_fd, enabled=progress)
@@ -84,7 +98,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     dts = {}
     for xi in config.dampings:
         r = fd[xi]["problem"].rayleigh
-        dts[xi] = _auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc)
+        dts[xi] = auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc)
     dt0, dt1 = dts[min(dts)], dts[max(dts)]
     est_td = config.estimated_seconds(model.n_nodes, dt0, dt1)
     sizes = "/".join(str(len(config.speeds_at(x))) for x in config.dampings)
@@ -97,16 +111,16 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         batches = []
         for xi in config.dampings:
             path = batch_path(out, geom, xi)
-            batch = load_time_run(path, model, config, geom, xi) if config.reuse else None
+            plan = plan_batch(model, rf_path, config, geom, fd, xi)
+            batch = load_time_run(path, model, config, geom, xi, spec=plan.spec) if config.reuse else None
             if batch is not None:
-                log(f"{geom} xi = {xi:g}: reused {path} (same model, aerodynamics and settings)")
+                log(f"{geom} xi = {xi:g}: reused {path} (the same run spec)")
                 bar.advance(config.batch_seconds(model.n_nodes, dts[xi], xi), f"{geom} xi={xi:g}: reused")
             else:
                 bar.advance(90.0, f"{geom} xi={xi:g}: compiling")
                 per_step = len(config.speeds_at(xi)) * model.n_nodes / 3.0e7
-                batch = time_case(model, rf, config, geom, fd, xi,
+                batch = time_case(model, config, plan, path,
                                   progress=lambda k, text, ps=per_step: bar.advance(k * ps, text), log=log)
-                _write_run(path, batch, config, model)
             batches.append(batch)
         runs[geom] = merge_runs(batches)
         analyses[geom] = analyse_run(runs[geom], config, rf)
@@ -144,7 +158,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     fg.time_histories(out, runs, case, written)
     x = fd[config.dampings[0]]["problem"].deck.x
     fd_span = None
-    lc = _lco_at(fd[config.dampings[0]], float(first.speeds[case]))
+    lc = lco_at(fd[config.dampings[0]], float(first.speeds[case]))
     if lc is not None and "alpha_deg" in lc["span"]:
         fd_span = (np.asarray(lc["span"]["x"]), np.asarray(lc["span"]["alpha_deg"]))
     fg.span_shapes(out, runs, analyses, case, x, fd_span, written)
@@ -195,38 +209,3 @@ def lco_spans(fd_case: dict) -> list[dict]:
     return [{"speed": float(lc["speed"]), **{k: np.asarray(lc["span"][k], dtype=float).tolist()
                                              for k in ("x", "alpha_deg", "h_m") if k in lc["span"]}}
             for lc in fd_case["nonlinear"].lco if lc["stable"]]
-
-
-def _write_run(path: Path, run, config, model) -> None:
-    """The run's histories in the package's results-file format (:mod:`taichi_flutter.time.results`,
-    ``docs/results-file.md``): recorders ``mid_span`` and ``deck`` (uz, uy, rx), per-case parameters."""
-    import taichi_flutter
-    from taichi_flutter.time.results import RecorderData, RunResults, file_sha256, write_results
-
-    C = len(run.speeds)
-    attrs = {"title": f"taichi-flutter study run of {model.name} ({run.geometry})", "complete": True,
-             "package": "taichi-flutter", "package_version": getattr(taichi_flutter, "__version__", ""),
-             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "model_name": model.name,
-             "model_path": str(Path(config.model_path).resolve()), "model_sha256": file_sha256(config.model_path),
-             "geometry": run.geometry, "dt": float(run.dt), "duration": float(run.t_mid[-1]), "n_cases": C,
-             "rf_path": str(Path(config.aero_path).resolve()), "rf_sha256": file_sha256(config.aero_path),
-             "air_density": config.rho, "run_wall_s": float(run.wall_s), "case_steps_per_s": float(run.throughput),
-             "damping_modes": ",".join(config.rayleigh_modes), "start_factor": float(config.start_factor),
-             "memory_report": str(run.memory), "self_excited_warnings_json": json.dumps(list(run.extrapolation))}
-    cases = {"wind_speed": np.asarray(run.speeds, float), "damping_ratio": np.asarray(run.dampings, float),
-             "rayleigh_alpha": np.asarray(run.rayleigh[0], float), "rayleigh_beta": np.asarray(run.rayleigh[1], float),
-             "perturb_mode": np.array([config.branch] * C, dtype=object),
-             "start": np.array(run.start_kind, dtype=object),
-             "start_amplitude": np.asarray(run.start_amplitude, float)}
-    units = {"wind_speed": "m/s", "damping_ratio": "1", "rayleigh_alpha": "1/s", "rayleigh_beta": "s",
-             "start_amplitude": "rad"}
-    ins = run.instabilities
-    instab = {k: [i[k] for i in ins] for k in ("case", "step", "time", "node_id", "node_index")}
-    plugin = {"name": "SelfExcitedForces", "report": run.plugin_report,
-              "tracked_amplitude": np.asarray(run.tracked_amplitude),
-              "deck_node_id": model.node_ids[run.deck_nodes].astype(np.int64),
-              "units": {"tracked_amplitude": "rad"}}
-    recs = {rec.name: RecorderData.from_recorder(rec, model) for rec in run.recorders}
-    write_results(path, RunResults(attrs=attrs, cases=cases, recorders=recs, instabilities=instab, plugins=[plugin],
-                                   case_units=units, node_ids=model.node_ids.astype(np.int64),
-                                   coords=model.coords.copy()))

@@ -5,15 +5,14 @@ a small perturbation in the branch's structural mode: ``StudyConfig.start``)."""
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from taichi_flutter import conventions as cv
-from taichi_flutter.time.explicit import ExplicitSolver, Recorder
+from taichi_flutter.runs.spec import check_spec
 from taichi_flutter.time.flutter_start import BranchMotion, explicit_start
-from taichi_flutter.time.self_excited import SelfExcitedForces
 
 #: recorded DOFs (vertical, lateral, torsion): the aerodynamic kinematics (conventions.AERO_KINEMATICS)
 RECORDED_DOFS = ("uz", "uy", "rx")
@@ -61,95 +60,118 @@ def _to_aero(data: np.ndarray) -> np.ndarray:
     return out
 
 
-def mid_span_node(model, deck_nodes) -> int:
-    """Deck node nearest the middle of the deck's length."""
-    x = model.coords[deck_nodes, 0]
-    return int(deck_nodes[np.argmin(np.abs(x - 0.5 * (x.min() + x.max())))])
+@dataclass
+class BatchPlan:
+    """One study batch as the run layer runs it: its run spec, the frequency-domain modes its perturbation
+    resolves in, and each case's LCO motion (None: the perturbation start)."""
+
+    spec: object
+    modes: object
+    motions: list
 
 
-def _auto_dt(model, geometry, alpha, beta, load_case):
-    """The explicit solver's dt='auto' (SAFETY x the damped Gershgorin limit) before building it (the
-    recorder rates depend on it)."""
+def study_load_case(model) -> str | None:
+    """The study's dead-load case: ``dead`` where the model defines it."""
+    return "dead" if "dead" in model.load_cases else None
+
+
+def auto_dt(model, geometry, alpha, beta, load_case) -> float:
+    """The explicit solver's dt='auto' of the run layer's stability rule
+    (:func:`taichi_flutter.runs.batch.stability_of`) before a batch is built (the recorder rates depend on it)."""
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
-    from taichi_flutter.time.explicit_stability import SAFETY, stability_bound
+    from taichi_flutter.runs.batch import stability_of
 
     system = StructuralSystem(model)
     st = StructuralState.initial(model)
-    f = system.external_force(load_case)
     system.dofs.place_slaves(st)
-    K = system.tangent(st, "linear") if geometry == "linear" else system.tangent(st, geometry, f_ext=f)
-    return SAFETY * stability_bound(system, alpha, beta, K=K, M=system.mass_matrix(st)).dt_limit
+    return stability_of(system, st, geometry, system.external_force(load_case), alpha, beta).dt_auto
 
 
-def time_case(model, rf, config, geometry: str, fd_cases: dict, damping: float, progress=None,
-              log=None) -> TimeRun:
-    """Run every speed of ``config`` at one structural ``damping`` in one batch in ``geometry``.
+def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, damping: float) -> BatchPlan:
+    """The run spec of every speed of ``config`` at one structural ``damping`` in ``geometry``.
 
     One batch per damping ratio: the Rayleigh beta term shrinks the explicit step ~5x (paper_1650m: 0.98 ->
     0.19 ms), so the undamped cases run with their own, larger step. Both batches sample on the same
-    grid (dt = the sampling interval / a whole number of steps, just below dt='auto')."""
+    grid (dt = the sampling interval / a whole number of steps, just below dt='auto'). The Rayleigh
+    coefficients and the perturbation's mode are the frequency-domain problem's (both domains damp and
+    start alike)."""
+    from taichi_flutter.runs.cases import Case, CaseTable, Perturbation
+    from taichi_flutter.runs.recorders import RecorderSpec
+    from taichi_flutter.runs.spec import IntegratorSpec, RunSpec, WindSpec
+    from taichi_flutter.time.results import file_sha256
+
+    fd = fd_cases[damping]
     speeds = np.asarray(config.speeds_at(damping), dtype=float)
-    dampings = np.full(len(speeds), float(damping))
-    r = fd_cases[damping]["problem"].rayleigh
+    prob, j = fd["problem"], fd["branch_index"]
+    r = prob.rayleigh
     alpha, beta = np.full(len(speeds), r["alpha"]), np.full(len(speeds), r["beta"])
-    prob = fd_cases[damping]["problem"]
-    j = fd_cases[damping]["branch_index"]
-    deck_nodes = prob.deck.nodes
-    mid = mid_span_node(model, deck_nodes)
-    load_case = "dead" if "dead" in model.load_cases else None
-    pl = SelfExcitedForces(model, rf, speeds, rho=config.rho, initial_amplitude=np.deg2rad(config.perturbation_deg))
-    dt_auto = _auto_dt(model, geometry, alpha, beta, load_case)
+    load_case = study_load_case(model)
+    dt_auto = auto_dt(model, geometry, alpha, beta, load_case)
     f_branch = float(prob.modes.omega[j]) / (2 * np.pi)
     # at least 50 samples per flutter cycle at mid-span, 12 on the deck (harmonics to 5 f0 below Nyquist)
     d_mid = 1.0 / max(config.mid_rate, 50.0 * f_branch)
     m_deck = max(1, int(np.floor((1.0 / max(config.deck_rate, 12.0 * f_branch)) / d_mid)))
     every_mid = int(np.ceil(d_mid / dt_auto))
     dt = d_mid / every_mid
-    rec_mid = Recorder([mid], RECORDED_DOFS, every=every_mid, name="mid_span")
-    rec_deck = Recorder(deck_nodes, RECORDED_DOFS, every=every_mid * m_deck, name="deck")
-    solver = ExplicitSolver(model, len(speeds), geometry, load_case=load_case, rayleigh=(alpha, beta),
-                            plugins=[pl], recorders=[rec_mid, rec_deck])
-    dt = solver.resolve_dt(dt)  # refused if above the limit (it is below dt='auto' by construction)
-    n_steps = int(np.ceil(config.duration / dt / rec_deck.every)) * rec_deck.every
-    memory = solver.memory_report(n_steps)
-    if log:
-        log(memory)
-    state = solver.initial_state(mode=j, amplitude=np.deg2rad(config.perturbation_deg), mode_dof="rx",
-                                 modes=prob.modes)
-    motions = lco_motions(fd_cases[damping], speeds, config.start_factor) if config.start == "lco" else [None] * len(speeds)
-    state = explicit_start(solver, pl, motions, base=state)
-    start_kind = ["perturbation" if m is None else "lco" for m in motions]
-    start_amp = np.array([np.deg2rad(config.perturbation_deg) if m is None else
-                          config.start_factor * np.deg2rad(_lco_at(fd_cases[damping], U)["amplitude_deg"])
-                          for m, U in zip(motions, speeds)])
+    every_deck = every_mid * m_deck
+    n_steps = int(np.ceil(config.duration / dt / every_deck)) * every_deck
+    # the perturbation: the branch's mode, torsion = perturbation_deg where it is largest over the model
+    rx = np.abs(prob.modes.shapes[j][:, 3])
+    pert = Perturbation(mode=str(j + 1), amplitude=float(np.deg2rad(config.perturbation_deg)), unit="rad", dof="rx",
+                        node_id=int(model.node_ids[int(np.argmax(rx))]))
+    motions = lco_motions(fd, speeds, config.start_factor) if config.start == "lco" else [None] * len(speeds)
+    cases = tuple(Case(wind_speed=float(U), damping_ratio=float(damping), rayleigh_alpha=float(r["alpha"]),
+                       rayleigh_beta=float(r["beta"]), perturbation=pert, start="perturbation" if m is None else "lco",
+                       start_amplitude=pert.amplitude if m is None else
+                       float(config.start_factor * np.deg2rad(lco_at(fd, U)["amplitude_deg"])))
+                  for U, m in zip(speeds, motions))
+    spec = RunSpec(model=str(Path(config.model_path).resolve()), model_sha256=file_sha256(config.model_path),
+                   duration=n_steps * dt, cases=CaseTable(cases), geometry=geometry, integrator=IntegratorSpec(),
+                   dt=dt, load_case=load_case,
+                   wind=WindSpec(rf=str(Path(rf_path).resolve()), rf_sha256=file_sha256(rf_path), air_density=config.rho),
+                   damping_modes=tuple(config.rayleigh_modes) if damping > 0 else None,
+                   recorders=(RecorderSpec("mid", RECORDED_DOFS, every_mid, "mid_span"),
+                              RecorderSpec("deck", RECORDED_DOFS, every_deck, "deck")),
+                   modes=int(len(prob.modes.omega)), checkpoint_every=config.checkpoint_every)
+    return BatchPlan(check_spec(spec), prob.modes, motions)
+
+
+def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> TimeRun:
+    """Run one study batch through the run layer's explicit driver (checkpoints every
+    ``config.checkpoint_every`` s; with ``config.reuse`` a checkpoint of the same spec is resumed) and read
+    it back from its results file ``path``."""
+    from taichi_flutter.runs.batch import prepare
+    from taichi_flutter.runs.explicit_driver import checkpoint_spec_sha256, run_explicit
+
+    spec = plan.spec
+    geometry, damping = spec.geometry, float(spec.cases[0].damping_ratio)
+    resume = bool(config.reuse) and checkpoint_spec_sha256(path) == spec.sha256()
+    if resume and log:
+        log(f"{geometry} xi = {damping:g}: resuming the batch from its checkpoint")
+    batch = prepare(spec, modes=plan.modes)
     if log:
         log(f"{geometry} xi = {damping:g} starts: " + ", ".join(
-            f"{U:g} m/s {k} {np.rad2deg(a):.3g} deg" for U, k, a in zip(speeds, start_kind, start_amp)))
-    solver.set_state(state)
-    chunk = max(rec_deck.every, (max(1, n_steps // 50) // rec_deck.every) * rec_deck.every)
-    t0 = time.perf_counter()
-    done = 0
-    while done < n_steps:
-        k = min(chunk, n_steps - done)
-        solver.run(k, dt)
-        done += k
+            f"{c.wind_speed:g} m/s {c.start} {np.rad2deg(c.start_amplitude):.3g} deg" for c in spec.cases))
+
+    def start(solver, plugins, state):
+        return explicit_start(solver, plugins[0], plan.motions, base=state)
+
+    def on_progress(done, total, last=[0]):  # noqa: B006 - the steps reported so far
         if progress is not None:
-            progress(k, f"{geometry} xi={damping:g} t = {done * dt:.0f}/{config.duration:.0f} s")
-    wall = time.perf_counter() - t0
-    insts = [{"case": i.case, "step": i.step, "time": i.t, "node_id": i.node_id, "node_index": i.node,
-              "speed": float(speeds[i.case]), "damping": float(damping)} for i in solver.instabilities(dt)]
-    nd = len(deck_nodes)
-    deck = rec_deck.data.reshape(len(speeds), -1, nd, len(RECORDED_DOFS))
-    run = TimeRun(geometry, speeds, dampings, rec_mid.t, _to_aero(rec_mid.data), rec_deck.t, _to_aero(deck),
-                  np.asarray(deck_nodes), mid, dt, insts, pl.tracked_amplitude(), pl.report(),
-                  pl.extrapolation_warnings(), wall, n_steps * len(speeds) / max(wall, 1e-12), memory,
-                  [rec_mid, rec_deck], (alpha, beta), start_kind, start_amp)
-    solver.close()
+            progress(done - last[0], f"{geometry} xi={damping:g} t = {done * float(spec.dt):.0f}/{config.duration:.0f} s")
+        last[0] = done
+
+    run_explicit(batch, path, resume=resume, log=log, progress=False, start=start, on_progress=on_progress,
+                 attrs={"title": f"taichi-flutter study run of {model.name} ({geometry})",
+                        "start_factor": float(config.start_factor)})
+    run = load_time_run(path, model, config, geometry, damping, spec=spec)
+    if run is None:
+        raise RuntimeError(f"{path}: the batch just written does not read back as its spec")
     return run
 
 
-def _lco_at(fd_case: dict, speed: float):
+def lco_at(fd_case: dict, speed: float):
     """The stable frequency-domain LCO at ``speed`` (dict of fullmode.NonlinearResult.lco) or None."""
     for lc in fd_case["nonlinear"].lco:
         if lc["stable"] and abs(lc["speed"] - speed) < 1e-9:
@@ -204,17 +226,14 @@ def merge_runs(runs: list) -> TimeRun:
 
 def batch_path(outdir, geometry: str, damping: float):
     """OUTDIR/results_<geometry>_xi<damping>.h5: the results file of one batch."""
-    from pathlib import Path
-
     return Path(outdir) / f"results_{geometry}_xi{damping:g}.h5"
 
 
-def load_time_run(path, model, config, geometry: str, damping: float) -> TimeRun | None:
+def load_time_run(path, model, config, geometry: str, damping: float, spec=None) -> TimeRun | None:
     """The batch stored in results file ``path`` (written by the study) as a :class:`TimeRun`, or None when
-    the file is missing or was run with other settings (model or aerodynamics content, geometry, speeds,
-    damping, duration, start): a study re-analyses finished batches without running them again."""
-    from pathlib import Path
-
+    the file is missing, incomplete or was run with other settings: with ``spec`` (the batch's run spec)
+    another spec hash; without, other model or aerodynamics content, geometry, speeds, damping, duration or
+    start (files of any version). A study re-analyses finished batches without running them again."""
     from taichi_flutter.time.results import file_sha256, read_results
 
     if not Path(path).is_file():
@@ -222,7 +241,7 @@ def load_time_run(path, model, config, geometry: str, damping: float) -> TimeRun
     res = read_results(path)
     a, cs = res.attrs, res.cases
     speeds = np.asarray(config.speeds_at(damping), dtype=float)
-    same = (a.get("model_sha256") == file_sha256(config.model_path) and a.get("rf_sha256") == file_sha256(config.aero_path)
+    same = (a.get("complete") and a.get("spec_sha256") == spec.sha256()) if spec is not None else (a.get("model_sha256") == file_sha256(config.model_path) and a.get("rf_sha256") == file_sha256(config.aero_path)
             and a.get("geometry") == geometry and a.get("complete") and "start" in cs
             and len(cs["wind_speed"]) == len(speeds) and np.allclose(cs["wind_speed"], speeds)
             and np.allclose(cs["damping_ratio"], damping)
