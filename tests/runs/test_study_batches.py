@@ -1,0 +1,65 @@
+"""A study batch through the run layer checkpoints, and ``study --reuse`` resumes a batch interrupted inside it:
+the resumed batch equals the uninterrupted one to 1e-12 of each channel's peak (the restart is bitwise,
+tests/time/test_results_file.py; the tolerance is the one of tests/cli/test_run_cli.py, whose resume has the
+same checkpoint path), and a finished batch is reused (its results file has the batch's spec hash)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taichi_flutter.cli import main
+from taichi_flutter.time import results as results_module
+from taichi_flutter.time.results import read_checkpoint, read_results
+
+ROOT = Path(__file__).resolve().parents[2]
+MODEL = ROOT / "models/small_suspension/model.toml"
+RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
+
+
+class Interrupted(Exception):
+    pass
+
+
+def study(out, *extra):
+    return ["study", str(MODEL), "--rf", str(RF), "--speeds", "95:105:10", "--modes", "50", "--quick", "--duration",
+            "30", "--dampings", "0.003", "--geometries", "stress-stiffening", "--checkpoint-every", "10",
+            "--no-progress", "-o", str(out), *extra]
+
+
+@pytest.mark.slow  # three quick studies (frequency domain each): ~2-3 min with a warm kernel cache
+@pytest.mark.skipif(not (MODEL.exists() and RF.exists()), reason="no small_suspension or shipped RF model")
+def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    name = "results_stress-stiffening_xi0.003.h5"
+    assert main(study(a)) == 0
+    real = results_module.write_checkpoint
+
+    def write_then_die(*args, **kw):
+        real(*args, **kw)
+        raise Interrupted
+
+    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
+    with pytest.raises(Interrupted):
+        main(study(b))
+    monkeypatch.setattr(results_module, "write_checkpoint", real)
+    assert not (b / name).exists()
+    part, ck, _ = read_checkpoint(b / "results_stress-stiffening_xi0.003.ckpt.h5")
+    assert part.attrs["complete"] is False and 0 < ck["state"].t < 30
+    capsys.readouterr()
+    assert main(study(b, "--reuse")) == 0
+    assert "resuming the batch from its checkpoint" in capsys.readouterr().err
+    ra, rb = read_results(a / name), read_results(b / name)
+    assert ra.attrs["spec_sha256"] == rb.attrs["spec_sha256"]
+    assert rb.attrs["resumed_from_time"] == pytest.approx(ck["state"].t, rel=1e-12)
+    for rec in ("mid_span", "deck"):
+        x, y = ra.recorders[rec], rb.recorders[rec]
+        assert x.data.shape == y.data.shape and np.array_equal(x.t, y.t)
+        scale = np.maximum(np.abs(x.data).max(axis=(0, 1)), 1e-3)
+        assert np.all(np.abs(x.data - y.data).max(axis=(0, 1)) <= 1e-12 * scale), rec
+    # a finished batch is read back, not run
+    capsys.readouterr()
+    assert main(study(b, "--reuse")) == 0
+    assert "reused" in capsys.readouterr().err
