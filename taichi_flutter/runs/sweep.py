@@ -231,6 +231,7 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
 
     t0 = time.perf_counter()
     outdir = Path(opts.outdir)
+    executor = DaskExecutor(workers=opts.workers, scheduler=opts.scheduler)  # checks the options; starts nothing
     if opts.resume and not (outdir / "batches").is_dir():
         raise UserError(f"--resume: {outdir / 'batches'} does not exist (nothing to resume; omit --resume)")
     batches, dt = plan_batches(opts, dt=dt)
@@ -249,7 +250,7 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
         tasks = [BatchTask(b.name, b.spec_path, b.spec.sha256(), b.output, b.n_cases,
                            implicit=b.spec.integrator.implicit, checkpointed=b.spec.checkpoint_every is not None)
                  for b in todo]
-        with DaskExecutor(workers=opts.workers, scheduler=opts.scheduler) as ex:
+        with executor as ex:
             workers = ex.workers
             if ex.dashboard:
                 progress.note(f"sweep: Dask dashboard {ex.dashboard}")

@@ -163,6 +163,8 @@ def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path):
     (["--integrator", "leapfrog"], ["--integrator", "leapfrog", "unknown integrator"]),
     (["--rf", "missing_rf.toml", "--speeds", "20"], ["--rf", "missing_rf.toml", "no such file"]),
     (["--batch-size", "0"], ["--batch-size", "0"]),
+    (["--workers", "0"], ["--workers", "0"]),
+    (["--scheduler", "tcp://127.0.0.1:1"], ["--workers N", "--scheduler", "not both"]),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, extra, needles):
     args = sweep_args(tmp_path / "out") + extra
