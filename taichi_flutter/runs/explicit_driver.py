@@ -7,7 +7,7 @@ the solver (its lane freezes) and reported in ``/instabilities``; the other case
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -157,7 +157,7 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
         # the checkpoint's own numbers (the modal frequencies behind alpha and beta vary with round-off)
         config = prev_config
         alpha, beta, dt = np.array(config["alpha"]), np.array(config["beta"]), float(config["dt"])
-        n_steps = int(round(spec.duration / dt))
+        n_steps = n_steps_of(spec, dt)
         if int(ckpt["state"].step) > n_steps:
             raise UserError(f"--resume: the checkpoint is at t = {ckpt['state'].t:.6g} s, beyond "
                             f"{spec.where('duration', spec.duration)}: give a duration of at least that")

@@ -264,6 +264,9 @@ def run_implicit(batch: Batch, out, *, executor: Executor | None = None, log=Non
     if lco:
         raise UserError(f"{spec.origin or 'cases'}: cases[{lco[0]}]: start 'lco' is an explicit-driver start (the "
                         f"study's); the implicit integrators start from a perturbation")
+    if spec.damping_model is not None:
+        raise UserError(f"{spec.where('damping_model', spec.damping_model)}: not available with "
+                        f"{spec.where('integrator.name')} {spec.integrator.name} (Rayleigh damping only)")
     executor = executor or LocalExecutor(progress=progress)
     dt = float(spec.dt)
     n_steps = n_steps_of(spec, dt)

@@ -52,6 +52,25 @@ def test_options_and_their_spec_give_identical_records(tmp_path):
     assert ra.attrs["dt"] == rb.attrs["dt"] and ra.attrs["n_cases"] == 2
 
 
+def test_implicit_options_and_their_spec_give_identical_records(tmp_path):
+    """The same for an implicit integrator (HHT, its parameters in the spec; cases in this process)."""
+    spec_file = tmp_path / "hht.toml"
+    hht = ["--geometry", "stress-stiffening", "--integrator", "hht", "--hht-alpha", "0.1", "--dt", "0.05"]
+    argv = options(*hht)
+    argv[argv.index("--duration") + 1] = "0.5"
+    argv.remove("--geometry"), argv.remove("large-deformation")
+    argv = [a.replace("every=10", "every=1") for a in argv]
+    assert main(argv + ["--write-spec", str(spec_file)]) == 0
+    assert load_spec(spec_file).integrator.hht_alpha == 0.1
+    a, b = tmp_path / "options.h5", tmp_path / "spec.h5"
+    assert main(argv + ["--processes", "1", "-o", str(a)]) == 0
+    assert main(["run", "--spec", str(spec_file), "--processes", "1", "-o", str(b), "--quiet"]) == 0
+    ra, rb = read_results(a), read_results(b)
+    assert ra.attrs["spec_sha256"] == rb.attrs["spec_sha256"] and rb.attrs["hht_alpha"] == 0.1
+    assert np.array_equal(ra.recorders["mid"].data, rb.recorders["mid"].data)
+    assert np.all(np.isfinite(rb.recorders["mid"].data)) and rb.recorders["mid"].data.shape[1] == 11
+
+
 def test_round_trip_is_exact_and_the_hash_stable(tmp_path):
     """dump -> load gives an equal spec with the same hash; the hash changes with any field; the case table is
     speed x damping x perturbation, speed slowest (the rule of `run`)."""
