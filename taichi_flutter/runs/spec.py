@@ -13,6 +13,7 @@ import hashlib
 import math
 import os
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from pathlib import Path
 
 from taichi_flutter.errors import UserError
@@ -171,10 +172,15 @@ class RunSpec:
         d["cases"] = [_case_dict(c) for c in self.cases]
         return _drop_none(d)
 
-    def to_toml(self) -> str:
+    @cached_property
+    def _toml(self) -> str:
         import tomli_w
 
         return tomli_w.dumps(self.to_dict())
+
+    def to_toml(self) -> str:
+        """The canonical TOML text (computed once: the spec is frozen)."""
+        return self._toml
 
     def sha256(self) -> str:
         """SHA-256 of the canonical TOML (:meth:`to_toml`): the same batch, the same hash (a results file
