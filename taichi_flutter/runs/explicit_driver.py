@@ -89,6 +89,24 @@ def _wind_plugin(batch: Batch):
         raise UserError(f"{batch.spec.where('wind.rf', wd.rf)}: {exc}") from None
 
 
+def _lco_start(spec):
+    """The start hook of the cases with ``start = "lco"``: their flutter-branch motions from the spec's
+    ``start_motions`` file, the self-excited forces' lag states steady for them (None: no such case)."""
+    lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
+    if not lco:
+        return None
+    from taichi_flutter.runs.starts import read_start_motions
+    from taichi_flutter.time.flutter_start import explicit_start
+
+    motions = read_start_motions(spec.start_motions, len(spec.cases), lco,
+                                 spec.where("start_motions", spec.start_motions))
+
+    def start(solver, plugins, state):
+        return explicit_start(solver, plugins[0] if plugins else None, motions, base=state)
+
+    return start
+
+
 def initial_state(batch: Batch, solver):
     """The batch's initial states: the model's initial state plus each case's perturbation."""
     state = solver.initial_state()
@@ -113,7 +131,8 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
 
     log : callable(str) for the report lines (default: none); progress : the progress line on a terminal
     start : callable(solver, plugins, state) -> ExplicitState: the initial state of a fresh run after the
-        perturbations (the study's LCO starts, cases with ``start = "lco"``); not called on resume
+        perturbations (default: the flutter-branch motions of the cases with ``start = "lco"`` from the
+        spec's ``start_motions``); not called on resume
     on_progress : callable(steps_done, n_steps) after every kernel launch (instead of the progress line)
     attrs : extra root attributes of the results file (e.g. a title)"""
     from taichi_flutter.time import results as results_io
@@ -125,10 +144,8 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     out, ckpt_path = Path(out), checkpoint_path(out)
     if resume:
         require_checkpoint(out)
-    lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
-    if lco and start is None:
-        raise UserError(f"{spec.origin or 'cases'}: cases[{lco[0]}]: start 'lco' needs the frequency-domain LCO "
-                        f"motion, which `taichi-flutter study` computes: a run spec alone starts from a perturbation")
+    if start is None:
+        start = _lco_start(spec)
     C = batch.n_cases
     alpha, beta = batch.alpha, batch.beta
     dt, sb = time_step(batch)  # before compiling: a refused dt fails fast

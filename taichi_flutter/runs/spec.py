@@ -110,8 +110,10 @@ class RunSpec:
     ``dt`` is ``"auto"`` (explicit only: 0.8 x the damped critical step) or seconds; ``recorders=()`` takes
     :func:`taichi_flutter.runs.recorders.default_recorders`; ``load_case=None`` takes ``dead`` where the model
     has it and a saved initial state; ``damping_modes`` are the two modes of the cases' damping ratios
-    (labels or 1-based numbers); ``damping_model=None`` is the solver's default. ``origin`` (the spec file,
-    or "" for one built from options) only names fields in messages.
+    (labels or 1-based numbers); ``damping_model=None`` is the solver's default; ``start_motions`` (with its
+    SHA-256) is the file of the flutter-branch motions of the cases with ``start = "lco"``
+    (:mod:`taichi_flutter.runs.starts`). ``origin`` (the spec file, or "" for one built from options) only
+    names fields in messages.
     """
 
     model: str
@@ -129,6 +131,8 @@ class RunSpec:
     checkpoint_every: float | None = None
     arch: str = "cpu"
     damping_model: str | None = None
+    start_motions: str | None = None
+    start_motions_sha256: str | None = None
     origin: str = field(default="", compare=False, repr=False)
 
     # --- naming -------------------------------------------------------------------------------------
@@ -160,7 +164,8 @@ class RunSpec:
              "geometry": self.geometry, "dt": self.dt, "duration": self.duration, "load_case": self.load_case,
              "modes": self.modes, "arch": self.arch, "checkpoint_every": self.checkpoint_every,
              "damping_modes": list(self.damping_modes) if self.damping_modes is not None else None,
-             "damping_model": self.damping_model,
+             "damping_model": self.damping_model, "start_motions": self.start_motions,
+             "start_motions_sha256": self.start_motions_sha256,
              "integrator": _drop_none({f.name: getattr(self.integrator, f.name) for f in fields(IntegratorSpec)})}
         if self.wind is not None:
             d["wind"] = _drop_none({f.name: getattr(self.wind, f.name) for f in fields(WindSpec)})
@@ -268,6 +273,12 @@ def check_spec(spec: RunSpec) -> RunSpec:
         bad = r.problem()
         if bad:
             raise UserError(f"{spec.where_recorder(r, k)}: {bad}")
+    lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
+    if lco and spec.start_motions is None:
+        raise UserError(f"{spec.origin or 'cases'}: cases[{lco[0]}]: start 'lco' needs start_motions (the file of "
+                        f"the flutter-branch motions, written by `taichi-flutter study`)")
+    if (spec.start_motions is None) != (spec.start_motions_sha256 is None):
+        raise UserError(f"{w('start_motions', spec.start_motions)}: give start_motions with start_motions_sha256")
     if spec.damping_model is not None and not spec.damping_model.strip():
         raise UserError(f"{w('damping_model', spec.damping_model)}: empty")
     return spec
@@ -328,7 +339,8 @@ def _check_integrator(spec: RunSpec):
 # reading
 # ------------------------------------------------------------------------------------------------------
 _TOP = {"spec_version", "model", "model_sha256", "geometry", "dt", "duration", "load_case", "modes", "arch",
-        "checkpoint_every", "damping_modes", "damping_model", "integrator", "wind", "recorders", "cases"}
+        "checkpoint_every", "damping_modes", "damping_model", "integrator", "wind", "recorders", "cases",
+        "start_motions", "start_motions_sha256"}
 _BATCH_ONLY = {"geometry", "integrator", "dt", "model", "duration", "load_case", "arch"}
 _CASE = {"wind_speed", "damping_ratio", "rayleigh_alpha", "rayleigh_beta", "start", "start_amplitude", "perturbation"}
 _PERT = {"mode", "amplitude", "unit", "dof", "node_id", "kind"}
@@ -407,6 +419,10 @@ def load_spec(path) -> RunSpec:
             raise UserError(f"{wt.name('frozen_amplitude_unit')} = {unit!r}: give frozen_amplitude (SI) with its "
                             f"unit 'rad' or 'm', or neither")
     recorders = tuple(_recorder(path, k, t) for k, t in enumerate(top.get("recorders", (list,), [])))
+    starts = None
+    if "start_motions" in doc:
+        starts = _file(top, "start_motions", base, top.get("start_motions_sha256", (str,), required=True),
+                       "start_motions_sha256")
     cases = top.get("cases", (list,), required=True)
     hint = {k: " (a batch has one geometry, integrator, time step and model: they are batch-level keys, so one "
                "batch cannot mix them; put cases that differ in them in separate spec files)" for k in _BATCH_ONLY}
@@ -416,7 +432,8 @@ def load_spec(path) -> RunSpec:
                    dt=dt, load_case=top.get("load_case", (str,)), wind=wind, damping_modes=damping_modes,
                    recorders=recorders, modes=top.get("modes", (int,), DEFAULT_MODES), arch=top.get("arch", (str,), "cpu"),
                    checkpoint_every=top.get("checkpoint_every", (float,)),
-                   damping_model=top.get("damping_model", (str,)), origin=str(path))
+                   damping_model=top.get("damping_model", (str,)), start_motions=starts,
+                   start_motions_sha256=top.get("start_motions_sha256", (str,)), origin=str(path))
     return check_spec(spec)
 
 

@@ -75,6 +75,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     """Run the study and write ``outdir``; returns the JSON summary."""
     from taichi_flutter import backend
     from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.runs.spec import dump_spec
     from taichi_flutter.study import figures as fg
     from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run, spectrogram
     from taichi_flutter.study.time_cases import (auto_dt, batch_path, lco_at, load_time_run, merge_runs, plan_batch,
@@ -111,7 +112,8 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         batches = []
         for xi in config.dampings:
             path = batch_path(out, geom, xi)
-            plan = plan_batch(model, rf_path, config, geom, fd, xi)
+            plan = plan_batch(model, rf_path, config, geom, fd, xi, out)
+            dump_spec(plan.spec, path.with_suffix(".spec.toml"))  # the batch alone: taichi-flutter run --spec
             batch = load_time_run(path, model, config, geom, xi, spec=plan.spec) if config.reuse else None
             if batch is not None:
                 log(f"{geom} xi = {xi:g}: reused {path} (the same run spec)")

@@ -12,7 +12,7 @@ import numpy as np
 
 from taichi_flutter import conventions as cv
 from taichi_flutter.runs.spec import check_spec
-from taichi_flutter.time.flutter_start import BranchMotion, explicit_start
+from taichi_flutter.time.flutter_start import BranchMotion
 
 #: recorded DOFs (vertical, lateral, torsion): the aerodynamic kinematics (conventions.AERO_KINEMATICS)
 RECORDED_DOFS = ("uz", "uy", "rx")
@@ -62,12 +62,11 @@ def _to_aero(data: np.ndarray) -> np.ndarray:
 
 @dataclass
 class BatchPlan:
-    """One study batch as the run layer runs it: its run spec, the frequency-domain modes its perturbation
-    resolves in, and each case's LCO motion (None: the perturbation start)."""
+    """One study batch as the run layer runs it: its run spec (the LCO starts' motions in the file it names)
+    and the frequency-domain modes its perturbation resolves in."""
 
     spec: object
     modes: object
-    motions: list
 
 
 def study_load_case(model) -> str | None:
@@ -88,15 +87,17 @@ def auto_dt(model, geometry, alpha, beta, load_case) -> float:
     return stability_of(system, st, geometry, system.external_force(load_case), alpha, beta).dt_auto
 
 
-def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, damping: float) -> BatchPlan:
+def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, damping: float, outdir) -> BatchPlan:
     """The run spec of every speed of ``config`` at one structural ``damping`` in ``geometry``.
 
     One batch per damping ratio: the Rayleigh beta term shrinks the explicit step ~5x (paper_1650m: 0.98 ->
     0.19 ms), so the undamped cases run with their own, larger step. Both batches sample on the same
     grid (dt = the sampling interval / a whole number of steps, just below dt='auto'). The Rayleigh
     coefficients and the perturbation's mode are the frequency-domain problem's (both domains damp and
-    start alike)."""
+    start alike). The LCO starts' flutter-branch motions go to ``OUTDIR/starts_<geometry>_xi<damping>.npz``
+    (:mod:`taichi_flutter.runs.starts`): the spec runs alone (``taichi-flutter run --spec``)."""
     from taichi_flutter.runs.cases import Case, CaseTable, Perturbation
+    from taichi_flutter.runs.starts import write_start_motions
     from taichi_flutter.runs.recorders import RecorderSpec
     from taichi_flutter.runs.spec import IntegratorSpec, RunSpec, WindSpec
     from taichi_flutter.time.results import file_sha256
@@ -126,6 +127,9 @@ def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, dampi
                        start_amplitude=pert.amplitude if m is None else
                        float(config.start_factor * np.deg2rad(lco_at(fd, U)["amplitude_deg"])))
                   for U, m in zip(speeds, motions))
+    starts = None
+    if any(m is not None for m in motions):
+        starts = write_start_motions(Path(outdir) / f"starts_{geometry}_xi{damping:g}.npz", motions)
     spec = RunSpec(model=str(Path(config.model_path).resolve()), model_sha256=file_sha256(config.model_path),
                    duration=n_steps * dt, cases=CaseTable(cases), geometry=geometry, integrator=IntegratorSpec(),
                    dt=dt, load_case=load_case,
@@ -133,8 +137,10 @@ def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, dampi
                    damping_modes=tuple(config.rayleigh_modes) if damping > 0 else None,
                    recorders=(RecorderSpec("mid", RECORDED_DOFS, every_mid, "mid_span"),
                               RecorderSpec("deck", RECORDED_DOFS, every_deck, "deck")),
-                   modes=int(len(prob.modes.omega)), checkpoint_every=config.checkpoint_every)
-    return BatchPlan(check_spec(spec), prob.modes, motions)
+                   modes=int(len(prob.modes.omega)), checkpoint_every=config.checkpoint_every,
+                   start_motions=str(starts.resolve()) if starts else None,
+                   start_motions_sha256=file_sha256(starts) if starts else None)
+    return BatchPlan(check_spec(spec), prob.modes)
 
 
 def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> TimeRun:
@@ -154,15 +160,12 @@ def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> 
         log(f"{geometry} xi = {damping:g} starts: " + ", ".join(
             f"{c.wind_speed:g} m/s {c.start} {np.rad2deg(c.start_amplitude):.3g} deg" for c in spec.cases))
 
-    def start(solver, plugins, state):
-        return explicit_start(solver, plugins[0], plan.motions, base=state)
-
     def on_progress(done, total, last=[0]):  # noqa: B006 - the steps reported so far
         if progress is not None:
             progress(done - last[0], f"{geometry} xi={damping:g} t = {done * float(spec.dt):.0f}/{config.duration:.0f} s")
         last[0] = done
 
-    run_explicit(batch, path, resume=resume, log=log, progress=False, start=start, on_progress=on_progress,
+    run_explicit(batch, path, resume=resume, log=log, progress=False, on_progress=on_progress,
                  attrs={"title": f"taichi-flutter study run of {model.name} ({geometry})",
                         "start_factor": float(config.start_factor)})
     run = load_time_run(path, model, config, geometry, damping, spec=spec)

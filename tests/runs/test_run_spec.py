@@ -97,6 +97,26 @@ def test_round_trip_is_exact_and_the_hash_stable(tmp_path):
     assert load_spec(tmp_path / "rel.toml").model == str((tmp_path / "model.toml").resolve())
 
 
+def test_start_motions_file_is_reproducible(tmp_path):
+    """The same motions give the same bytes (a stable SHA-256, hence a stable spec hash), read back exactly."""
+    from taichi_flutter.runs.starts import read_start_motions, write_start_motions
+    from taichi_flutter.time.flutter_start import BranchMotion
+
+    rng = np.random.default_rng(1)
+    z = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
+    motions = [None, BranchMotion(-0.01 + 3.7j, z(12), z(4, 6), z(3, 3), 40.0), None,
+               BranchMotion(0.02 + 3.9j, z(12), z(4, 6), z(3, 3), 44.0)]
+    a = write_start_motions(tmp_path / "a.npz", motions)
+    b = write_start_motions(tmp_path / "b.npz", motions)
+    assert a.read_bytes() == b.read_bytes()
+    back = read_start_motions(a, 4, [1, 3], "test")
+    assert back[0] is None and back[2] is None and back[3].speed == 44.0 and back[1].lam == motions[1].lam
+    for key in ("x", "x6", "deck_motion"):
+        assert np.array_equal(getattr(back[3], key), getattr(motions[3], key))
+    with pytest.raises(Exception, match=r"test: holds the motions of cases \[1, 3\]"):
+        read_start_motions(a, 4, [1], "test")
+
+
 def _good(tmp_path) -> Path:
     path = tmp_path / "good.toml"
     assert main(options("--write-spec", str(path))) == 0
@@ -126,6 +146,9 @@ BAD = [
     ('name = "explicit"', 'name = "hht"', ["integrator.name", "needs", "dt"]),
     ('every_steps = 10', 'every_steps = 0', ["recorders[0]", "every=0"]),
     ('spec_version = 1', 'spec_version = 7', ["spec_version = 7"]),
+    ('start = "perturbation"', 'start = "lco"', ["cases[0]", "start 'lco' needs start_motions"]),
+    ('modes = 20', 'modes = 20\nstart_motions = "none.npz"\nstart_motions_sha256 = "x"',
+     ["start_motions = 'none.npz'", "no such file"]),
 ]
 
 

@@ -1,4 +1,5 @@
-"""A study batch through the run layer checkpoints, and ``study --reuse`` resumes a batch interrupted inside it:
+"""A study batch is a run spec that runs alone (``run --spec`` gives the study's records bit for bit); it
+checkpoints, and ``study --reuse`` resumes a batch interrupted inside it:
 the resumed batch equals the uninterrupted one to 1e-12 of each channel's peak (the restart is bitwise,
 tests/time/test_results_file.py; the tolerance is the one of tests/cli/test_run_cli.py, whose resume has the
 same checkpoint path), and a finished batch is reused (its results file has the batch's spec hash)."""
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from taichi_flutter.cli import main
+from taichi_flutter.runs.spec import load_spec
 from taichi_flutter.time import results as results_module
 from taichi_flutter.time.results import read_checkpoint, read_results
 
@@ -35,6 +37,14 @@ def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
     name = "results_stress-stiffening_xi0.003.h5"
     assert main(study(a)) == 0
+    # the batch runs from its spec alone (LCO starts from its start_motions file): the same records, bitwise
+    # (run --spec resolves the perturbation in its own modal analysis: the frequency-domain problem's call)
+    assert main(["run", "--spec", str(a / "results_stress-stiffening_xi0.003.spec.toml"), "-o", str(tmp_path / "c.h5"),
+                 "--quiet"]) == 0
+    ra, rc = read_results(a / name), read_results(tmp_path / "c.h5")
+    assert list(rc.cases["start"]) == list(ra.cases["start"]) and "lco" in list(ra.cases["start"])
+    for rec in ("mid_span", "deck"):
+        assert np.array_equal(ra.recorders[rec].data, rc.recorders[rec].data), rec
     real = results_module.write_checkpoint
 
     def write_then_die(*args, **kw):
@@ -52,7 +62,7 @@ def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
     assert main(study(b, "--reuse")) == 0
     assert "resuming the batch from its checkpoint" in capsys.readouterr().err
     ra, rb = read_results(a / name), read_results(b / name)
-    assert ra.attrs["spec_sha256"] == rb.attrs["spec_sha256"]
+    assert rb.attrs["spec_sha256"] == load_spec(b / "results_stress-stiffening_xi0.003.spec.toml").sha256()
     assert rb.attrs["resumed_from_time"] == pytest.approx(ck["state"].t, rel=1e-12)
     for rec in ("mid_span", "deck"):
         x, y = ra.recorders[rec], rb.recorders[rec]
