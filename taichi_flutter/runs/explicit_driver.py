@@ -58,8 +58,8 @@ def time_step(batch: Batch):
         c = int(np.argmin(sb.dt_critical))
         raise UserError(f"{spec.where('dt', spec.dt)}: above the critical time step {sb.dt_limit:.6g} s of central "
                         f"differences (omega_max <= {sb.omega_max:.6g} rad/s, {sb.which}, damping ratio "
-                        f"{sb.xi[c]:.3g} at omega_max in case {c}); use {spec.where('dt', SAFETY * sb.dt_limit)} "
-                        f"or less, or {spec.where('dt', 'auto')}")
+                        f"{sb.xi[c]:.3g} at omega_max in case {c}); use {spec.setting('dt', SAFETY * sb.dt_limit)} "
+                        f"or less, or {spec.setting('dt', 'auto')}")
     return float(spec.dt), sb
 
 

@@ -145,6 +145,12 @@ class RunSpec:
             return f"{opt} {shown}".rstrip() if value is not None else opt
         return f"{self.origin}: {key}" + (f" = {value!r}" if value is not None else "")
 
+    def setting(self, key: str, value) -> str:
+        """How a message suggests a value: ``--dt 0.0008`` (options) or ``dt = 0.0008`` (a spec file)."""
+        if not self.origin:
+            return self.where(key, value)
+        return f"{key} = {value:.4g}" if isinstance(value, float) else f"{key} = {value!r}"
+
     def where_perturbation(self, p: Perturbation, i: int) -> str:
         if not self.origin:
             return f"--perturb {p.source or _perturb_text(p)!r}"
