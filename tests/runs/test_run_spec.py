@@ -52,6 +52,25 @@ def test_options_and_their_spec_give_identical_records(tmp_path):
     assert ra.attrs["dt"] == rb.attrs["dt"] and ra.attrs["n_cases"] == 2
 
 
+def test_implicit_options_and_their_spec_give_identical_records(tmp_path):
+    """The same for an implicit integrator (HHT, its parameters in the spec; cases in this process)."""
+    spec_file = tmp_path / "hht.toml"
+    hht = ["--geometry", "stress-stiffening", "--integrator", "hht", "--hht-alpha", "0.1", "--dt", "0.05"]
+    argv = options(*hht)
+    argv[argv.index("--duration") + 1] = "0.5"
+    argv.remove("--geometry"), argv.remove("large-deformation")
+    argv = [a.replace("every=10", "every=1") for a in argv]
+    assert main(argv + ["--write-spec", str(spec_file)]) == 0
+    assert load_spec(spec_file).integrator.hht_alpha == 0.1
+    a, b = tmp_path / "options.h5", tmp_path / "spec.h5"
+    assert main(argv + ["--processes", "1", "-o", str(a)]) == 0
+    assert main(["run", "--spec", str(spec_file), "--processes", "1", "-o", str(b), "--quiet"]) == 0
+    ra, rb = read_results(a), read_results(b)
+    assert ra.attrs["spec_sha256"] == rb.attrs["spec_sha256"] and rb.attrs["hht_alpha"] == 0.1
+    assert np.array_equal(ra.recorders["mid"].data, rb.recorders["mid"].data)
+    assert np.all(np.isfinite(rb.recorders["mid"].data)) and rb.recorders["mid"].data.shape[1] == 11
+
+
 def test_round_trip_is_exact_and_the_hash_stable(tmp_path):
     """dump -> load gives an equal spec with the same hash; the hash changes with any field; the case table is
     speed x damping x perturbation, speed slowest (the rule of `run`)."""
@@ -76,6 +95,26 @@ def test_round_trip_is_exact_and_the_hash_stable(tmp_path):
     (tmp_path / "model.toml").write_bytes(MODEL.read_bytes())
     (tmp_path / "rel.toml").write_text(text)
     assert load_spec(tmp_path / "rel.toml").model == str((tmp_path / "model.toml").resolve())
+
+
+def test_start_motions_file_is_reproducible(tmp_path):
+    """The same motions give the same bytes (a stable SHA-256, hence a stable spec hash), read back exactly."""
+    from taichi_flutter.runs.starts import read_start_motions, write_start_motions
+    from taichi_flutter.time.flutter_start import BranchMotion
+
+    rng = np.random.default_rng(1)
+    z = lambda *shape: rng.normal(size=shape) + 1j * rng.normal(size=shape)  # noqa: E731
+    motions = [None, BranchMotion(-0.01 + 3.7j, z(12), z(4, 6), z(3, 3), 40.0), None,
+               BranchMotion(0.02 + 3.9j, z(12), z(4, 6), z(3, 3), 44.0)]
+    a = write_start_motions(tmp_path / "a.npz", motions)
+    b = write_start_motions(tmp_path / "b.npz", motions)
+    assert a.read_bytes() == b.read_bytes()
+    back = read_start_motions(a, 4, [1, 3], "test")
+    assert back[0] is None and back[2] is None and back[3].speed == 44.0 and back[1].lam == motions[1].lam
+    for key in ("x", "x6", "deck_motion"):
+        assert np.array_equal(getattr(back[3], key), getattr(motions[3], key))
+    with pytest.raises(Exception, match=r"test: holds the motions of cases \[1, 3\]"):
+        read_start_motions(a, 4, [1], "test")
 
 
 def _good(tmp_path) -> Path:
@@ -107,6 +146,12 @@ BAD = [
     ('name = "explicit"', 'name = "hht"', ["integrator.name", "needs", "dt"]),
     ('every_steps = 10', 'every_steps = 0', ["recorders[0]", "every=0"]),
     ('spec_version = 1', 'spec_version = 7', ["spec_version = 7"]),
+    ('dt = "auto"', 'dt = 0.01', ["dt = 0.01", "above the critical time step", "or dt = 'auto'"]),
+    ('mode = "V-S-1"', 'mode = "T-X-1"', ["cases[0].perturbation", "unknown mode 'T-X-1'"]),
+    ('nodes = "6"', 'nodes = "9999"', ["recorders[0]", "no node with id 9999"]),
+    ('start = "perturbation"', 'start = "lco"', ["cases[0]", "start 'lco' needs start_motions"]),
+    ('modes = 20', 'modes = 20\nstart_motions = "none.npz"\nstart_motions_sha256 = "x"',
+     ["start_motions = 'none.npz'", "no such file"]),
 ]
 
 
