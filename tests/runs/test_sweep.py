@@ -134,8 +134,11 @@ def _batch_process(outdir, batch):
     return None
 
 
-def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path):
-    """SIGKILL to b000 subprocess after its first checkpoint: Dask retries the task, which resumes."""
+@pytest.mark.parametrize("victim_kind", ["batch subprocess", "dask worker"])
+def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path, victim_kind):
+    """SIGKILL after b000's first checkpoint, to its batch subprocess (the task fails: Dask retries it) or to
+    the Dask worker running it (the subprocess dies with it; the scheduler reschedules the task on the
+    restarted worker): the new attempt resumes from the checkpoint."""
     out, summary, _ = first_sweep
     killed = tmp_path / "out"
     sweep = subprocess.Popen([sys.executable, "-m", "taichi_flutter.cli", *sweep_args(killed, "--quiet",
@@ -147,7 +150,12 @@ def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path):
             victim = _batch_process(killed, "b000")
         time.sleep(0.05)
     assert victim is not None, "b000 finished before it could be killed"
+    if victim_kind == "dask worker":
+        batch, victim = victim, victim.parent()
+        assert "distributed" in " ".join(victim.cmdline()) or "multiprocessing" in " ".join(victim.cmdline())
     victim.send_signal(signal.SIGKILL)
+    if victim_kind == "dask worker":
+        batch.wait(timeout=10)  # PR_SET_PDEATHSIG: no orphan goes on writing b000's files
     _, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 0, err
     log = (killed / "batches/b000.log").read_text()
