@@ -1,4 +1,4 @@
-"""Helpers shared by CLI subcommands: JSON output, numeric ranges."""
+"""Helpers shared by CLI subcommands: JSON output; numeric ranges (``parse_range``, from ``runs/ranges.py``)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from taichi_flutter.runs.ranges import parse_range  # noqa: F401 (re-exported: the run layer parses ranges too)
 
 
 def _default(obj):
@@ -23,22 +25,3 @@ def write_json(path: str | Path | None, payload: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2, default=_default) + "\n")
-
-
-def parse_range(text: str, option: str) -> np.ndarray:
-    """'a:b:c' -> a, a + c, ..., b (inclusive); 'a,b' -> the list. Bad text raises UserError naming the
-    option and the value."""
-    try:
-        if ":" in text:
-            a, b, c = (float(v) for v in text.split(":"))
-            if not (c > 0 and b >= a):
-                raise ValueError
-            return np.round(np.arange(a, b + 0.5 * c, c), 12)
-        vals = np.array([float(v) for v in text.split(",")])
-        if vals.size == 0:
-            raise ValueError
-        return vals
-    except ValueError:
-        from taichi_flutter.errors import UserError
-
-        raise UserError(f"{option} {text!r}: use start:stop:step (step > 0, stop >= start) or a comma list") from None

@@ -215,7 +215,7 @@ def _parse_dt(text: str, integrator: str):
 # ------------------------------------------------------------------------------------------------------
 def spec_from_args(args) -> RunSpec:
     """The :class:`RunSpec` of the batch options of ``args`` (UserError naming the option and value)."""
-    from taichi_flutter.commands._common import parse_range
+    from taichi_flutter.runs.ranges import parse_range
     from taichi_flutter.time.results import file_sha256
 
     if args.model is None:
