@@ -10,11 +10,15 @@ flutter-branch motion (``--start perturbation``: from a small perturbation in T-
 analysis (stable amplitudes, means, spans, spectra, harmonics, aerodynamic work) and OUTDIR/ with
 summary.json, report.md, figures (PNG) and results_<geometry>.h5. ``--quick``: three speeds of the list,
 100 s per case, xi = 0 only (cases 1, 3, 4: a smoke run of a few minutes on 2 cores; the damped batches
-have a 5x smaller step). The expected run time is printed first.
+have a 5x smaller step). The expected run time is printed first. The time-domain batches run concurrently,
+``--workers`` at a time, each in its own ``taichi-flutter run --spec`` process (``--workers 1``: one after
+another in this process); the results are the same bit for bit.
 Details: ``docs/study.md``.
 """
 
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
@@ -57,6 +61,13 @@ def register(sub):
                         "run spec (re-analysis), or resume it from its checkpoint (an interrupted study)")
     p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
                    help="simulated seconds between the checkpoints of a time-domain batch (default 60)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="time-domain batches at a time, each a 'taichi-flutter run --spec' process on a local Dask "
+                        "cluster with the cores split between them (default: the cores, at most the batches; "
+                        "1: one after another in this process)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the batches on the workers of an existing Dask scheduler (OUTDIR and the model and "
+                        "aerodynamic files on a shared file system; docs/sweeps.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.set_defaults(func=run)
     return p
@@ -65,9 +76,12 @@ def register(sub):
 def run(args) -> int:
     from taichi_flutter.errors import UserError
     from taichi_flutter.commands._common import parse_range
+    from taichi_flutter.runs.dask_executor import DaskExecutor
+    from taichi_flutter.study.batches import BatchesFailed
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
 
+    DaskExecutor(workers=args.workers, scheduler=args.scheduler)  # checks --workers/--scheduler; starts nothing
     speeds = parse_range(args.speeds, "--speeds")
     if args.quick and len(speeds) > 3:
         speeds = speeds[np.unique(np.round(np.linspace(0, len(speeds) - 1, 3)).astype(int))]
@@ -91,9 +105,16 @@ def run(args) -> int:
                           amplitudes_deg=parse_range(args.amplitudes, "--amplitudes"), rho=args.rho,
                           n_modes=args.modes, quick=args.quick, start=start, start_factor=start_factor,
                           damped_speeds=damped, reuse=args.reuse, checkpoint_every=args.checkpoint_every)
-        summary = run_study(cfg, args.out, progress=not args.no_progress)
+        summary = run_study(cfg, args.out, progress=not args.no_progress, workers=args.workers,
+                            scheduler=args.scheduler)
     except (ValueError, KeyError) as exc:
         raise UserError(str(exc)) from None
+    except BatchesFailed as exc:
+        for name, why in exc.failures.items():
+            print(f"taichi-flutter study: batch {name} failed: {why}", file=sys.stderr)
+        print(f"taichi-flutter study: {len(exc.failures)} batches failed, the others' results files are in "
+              f"{args.out} (a rerun with --reuse reads them back and runs only the failed ones)", file=sys.stderr)
+        return 1
     print(f"wrote {args.out}/report.md, summary.json, {len(summary['figures'])} figures, "
           f"{len(summary['runs'])} results files ({summary['wall_s']:.0f} s)")
     for w in summary["warnings"]:

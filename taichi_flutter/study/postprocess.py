@@ -9,7 +9,7 @@ import numpy as np
 from taichi_flutter.aero.timedomain import TimeDomainRF
 from taichi_flutter.analysis.amplitude import lco_extrapolation, stable_amplitude
 from taichi_flutter.analysis.harmonics import DEFAULT_TRIM_CYCLES, harmonic_components
-from taichi_flutter.analysis.spectra import fundamental_frequency, stft_amplitude
+from taichi_flutter.analysis.spectra import fundamental_frequency, stft_amplitude, stft_parameters
 from taichi_flutter.analysis.work import component_work, derivative
 from taichi_flutter.model.deck import deck_arc_length, tributary_lengths
 
@@ -98,6 +98,12 @@ def spectrogram(run, case: int, f0: float):
     """STFT amplitude of the mid-span torsion and vertical motion of one case (paper Figs. 20-24)."""
     fs = 1.0 / (run.t_mid[1] - run.t_mid[0])
     return (stft_amplitude(run.mid[case, :, ALPHA], fs, f0), stft_amplitude(run.mid[case, :, H], fs, f0))
+
+
+def spectrogram_window(run, f0: float) -> int:
+    """Samples of one window of :func:`spectrogram` (``stft_parameters``: 12 cycles of ``f0``) at the
+    mid-span sampling rate: a shorter record has no spectrogram."""
+    return int(stft_parameters(f0, 1.0 / (run.t_mid[1] - run.t_mid[0]))["nperseg"])
 
 
 def self_excited_history(rf, motion: np.ndarray, fs: float, U: float, B: float, rho: float, amplitude):

@@ -71,15 +71,18 @@ def load_rf(aero_path: str, log=print):
     return rf
 
 
-def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -> dict:
-    """Run the study and write ``outdir``; returns the JSON summary."""
+def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, workers: int | None = None,
+              scheduler: str | None = None) -> dict:
+    """Run the study and write ``outdir``; returns the JSON summary. ``workers`` time-domain batches at a time
+    (default: the cores, at most the batches; 1: one after another in this process) or the workers of the
+    Dask ``scheduler`` (:mod:`taichi_flutter.study.batches`)."""
     from taichi_flutter import backend
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.runs.spec import dump_spec
     from taichi_flutter.study import figures as fg
-    from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run, spectrogram
-    from taichi_flutter.study.time_cases import (auto_dt, batch_path, lco_at, load_time_run, merge_runs, plan_batch,
-                                                 study_load_case, time_case)
+    from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run
+    from taichi_flutter.study.batches import StudyBatch, run_batches
+    from taichi_flutter.study.time_cases import auto_dt, batch_path, lco_at, merge_runs, plan_batch, study_load_case
 
     log = log or (lambda s: print(s, file=sys.stderr))
     t_start = time.perf_counter()
@@ -107,24 +110,17 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         f"cases x {config.duration:g} s (dt ~ " + ", ".join(f"{dts[x]:.3g} s at xi = {x:g}" for x in config.dampings)
         + f"); expected ~{est_td / 60:.0f} min on 2 cores")
     bar = StudyProgress(est_td, enabled=progress)
-    runs, analyses = {}, {}
+    batches = []
     for geom in config.geometries:
-        batches = []
         for xi in config.dampings:
             path = batch_path(out, geom, xi)
             plan = plan_batch(model, rf_path, config, geom, fd, xi, out)
             dump_spec(plan.spec, path.with_suffix(".spec.toml"))  # the batch alone: taichi-flutter run --spec
-            batch = load_time_run(path, model, config, geom, xi, spec=plan.spec) if config.reuse else None
-            if batch is not None:
-                log(f"{geom} xi = {xi:g}: reused {path} (the same run spec)")
-                bar.advance(config.batch_seconds(model.n_nodes, dts[xi], xi), f"{geom} xi={xi:g}: reused")
-            else:
-                bar.advance(90.0, f"{geom} xi={xi:g}: compiling")
-                per_step = len(config.speeds_at(xi)) * model.n_nodes / 3.0e7
-                batch = time_case(model, config, plan, path,
-                                  progress=lambda k, text, ps=per_step: bar.advance(k * ps, text), log=log)
-            batches.append(batch)
-        runs[geom] = merge_runs(batches)
+            batches.append(StudyBatch(geom, xi, plan, path))
+    done = run_batches(model, config, batches, workers=workers, scheduler=scheduler, bar=bar, log=log)
+    runs, analyses = {}, {}
+    for geom in config.geometries:
+        runs[geom] = merge_runs([done[(geom, xi)] for xi in config.dampings])
         analyses[geom] = analyse_run(runs[geom], config, rf)
     bar.close()
     summary = {"config": config.to_json(), "model_name": model.name, "deck_width": B, "warnings": [],
@@ -164,18 +160,10 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     if lc is not None and "alpha_deg" in lc["span"]:
         fd_span = (np.asarray(lc["span"]["x"]), np.asarray(lc["span"]["alpha_deg"]))
     fg.span_shapes(out, runs, analyses, case, x, fd_span, written)
-    specs, harm = {}, {}
-    for geom, run in runs.items():
-        c = analyses[geom]["cases"][case]
-        if c.get("oscillating"):
-            specs[geom] = (*spectrogram(run, case, c["frequency"]), c["frequency"])
-        if c.get("oscillating") and c.get("harmonic_window_s"):
-            harm[geom] = c
-            summary["work"][geom] = aerodynamic_work(run, case, c["frequency"], tuple(c["harmonic_window_s"]), rf, model,
-                                                     B, config.rho)
-        elif c.get("oscillating"):
-            summary["warnings"].append(f"{geom}, U = {c['speed']:g} m/s: the record is too short for the harmonic "
-                                       "components (5 trimmed cycles at each end): no harmonics or work")
+    specs, harm = detail_spectra(runs, analyses, case, summary["warnings"])
+    for geom, c in harm.items():
+        summary["work"][geom] = aerodynamic_work(runs[geom], case, c["frequency"], tuple(c["harmonic_window_s"]), rf,
+                                                 model, B, config.rho)
     if specs:
         fg.spectrograms(out, specs, written)
     if harm:
@@ -188,6 +176,35 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     write_json(out / "summary.json", summary)
     write_report(out / "report.md", summary, written)
     return json.loads((out / "summary.json").read_text())
+
+
+def detail_spectra(runs: dict, analyses: dict, case: int, warnings: list) -> tuple[dict, dict]:
+    """The detail case's spectrograms per geometry (``{geometry: (torsion, vertical, f0)}``) and the analyses of
+    the geometries whose record holds the harmonic components (``{geometry: case analysis}``). A record too
+    short for one spectrogram window (12 cycles of f0) or for the harmonic components (5 trimmed cycles at
+    each end) skips that figure with a line in ``warnings`` naming what is missing."""
+    from taichi_flutter.study.postprocess import spectrogram, spectrogram_window
+
+    specs, harm = {}, {}
+    for geom, run in runs.items():
+        c = analyses[geom]["cases"][case]
+        if not c.get("oscillating"):
+            continue
+        f0, n = c["frequency"], len(run.t_mid)
+        need = spectrogram_window(run, f0)
+        if n >= need:
+            specs[geom] = (*spectrogram(run, case, f0), f0)
+        else:
+            dt = float(run.t_mid[1] - run.t_mid[0])
+            warnings.append(f"{geom}, U = {c['speed']:g} m/s: the mid-span record of {n} samples ({n * dt:.4g} s) is "
+                            f"shorter than one spectrogram window ({need} samples, {need * dt:.4g} s = 12 cycles of "
+                            f"{f0:.4g} Hz): no spectrogram")
+        if c.get("harmonic_window_s"):
+            harm[geom] = c
+        else:
+            warnings.append(f"{geom}, U = {c['speed']:g} m/s: the record is too short for the harmonic "
+                            "components (5 trimmed cycles at each end): no harmonics or work")
+    return specs, harm
 
 
 def detail_case(run, analyses: dict, config) -> int:

@@ -73,3 +73,90 @@ def test_study_bad_input_exits_2(tmp_path, capsys):
     assert rc == 2 and "--start 'lco:x'" in capsys.readouterr().err
     rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--start", "random", "-o", str(tmp_path)])
     assert rc == 2 and "start 'random'" in capsys.readouterr().err
+    # --workers/--scheduler checked before anything is computed (nothing is written)
+    rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--workers", "0", "-o", str(tmp_path / "w")])
+    assert rc == 2 and "--workers 0" in capsys.readouterr().err and not (tmp_path / "w").exists()
+    rc = main(["study", str(MODEL), "--rf", str(RF), "--speeds", "80:90:5", "--workers", "2", "--scheduler",
+               "tcp://127.0.0.1:1", "-o", str(tmp_path / "w")])
+    assert rc == 2 and "--scheduler" in capsys.readouterr().err and not (tmp_path / "w").exists()
+
+
+QUICK = ["study", str(MODEL), "--rf", str(RF), "--speeds", "85:105:5", "--modes", "50", "--quick",
+         "--duration", "10", "--dampings", "0.003", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def sequential_and_concurrent(tmp_path_factory):
+    """The same quick study (2 batches: stress-stiffening and large-deformation at xi = 0.003, 3 cases x 10 s)
+    one batch after another in this process (--workers 1) and concurrently, each batch a `run --spec`
+    subprocess on a 2-worker LocalCluster with 1 Taichi thread (--workers 2)."""
+    root = tmp_path_factory.mktemp("study_workers")
+    seq, con = root / "seq", root / "con"
+    assert main(QUICK + ["--workers", "1", "-o", str(seq)]) == 0
+    assert main(QUICK + ["--workers", "2", "-o", str(con)]) == 0
+    return seq, con
+
+
+@pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
+def test_concurrent_study_equals_sequential(sequential_and_concurrent):
+    """The concurrent study's records equal the sequential study's bit for bit (the same specs, the same code,
+    the same lanes: the explicit solver's lanes do not interact and its kernels do no cross-thread reduction,
+    so Taichi's thread count and the process a batch runs in change nothing), hence the same analysis. The
+    reference is the in-process run, which shares no process, executor or thread count with the other.
+    A 10 s record is shorter than one spectrogram window (12 cycles of the flutter frequency): the study
+    warns, naming the record's and the window's length, and skips that figure instead of failing (exit 2)."""
+    from dataclasses import replace
+
+    from taichi_flutter.runs.spec import load_spec
+    from taichi_flutter.time.results import read_results
+
+    seq, con = sequential_and_concurrent
+    for geom in ("stress-stiffening", "large-deformation"):
+        name = f"results_{geom}_xi0.003.h5"
+        a, b = read_results(seq / name), read_results(con / name)
+        sa, sb = (load_spec(d / f"results_{geom}_xi0.003.spec.toml") for d in (seq, con))
+        assert a.attrs["spec_sha256"] == sa.sha256() and b.attrs["spec_sha256"] == sb.sha256()
+        # the same spec but for the LCO starts' file, which lives in each OUTDIR (same motions: same SHA-256)
+        assert replace(sa, start_motions=None) == replace(sb, start_motions=None)
+        assert set(a.recorders) == set(b.recorders) == {"mid_span", "deck"}
+        for k in a.recorders:
+            np.testing.assert_array_equal(a.recorders[k].t, b.recorders[k].t)
+            np.testing.assert_array_equal(a.recorders[k].data, b.recorders[k].data)
+        np.testing.assert_array_equal(a.plugins[0]["tracked_amplitude"], b.plugins[0]["tracked_amplitude"])
+        for k in ("wind_speed", "start_amplitude", "rayleigh_alpha", "rayleigh_beta"):
+            np.testing.assert_array_equal(a.cases[k], b.cases[k])
+        assert (con / f"results_{geom}_xi0.003.log").is_file() and not (seq / f"results_{geom}_xi0.003.log").exists()
+    s, c = (json.loads((d / "summary.json").read_text()) for d in (seq, con))
+    assert s["time_domain"] == c["time_domain"] and s["work"] == c["work"] and s["warnings"] == c["warnings"]
+    short = [w for w in s["warnings"] if "spectrogram window" in w]
+    assert short and all(" samples (" in w and "no spectrogram" in w for w in short)
+    assert not (seq / "spectrograms.png").exists() and (seq / "mid_span_histories.png").stat().st_size > 0
+
+
+@pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
+def test_failed_batch_named_others_kept(sequential_and_concurrent, tmp_path):
+    """Two batches on the executor, one of them a spec file that does not parse: BatchesFailed names that
+    batch (and its log), the other batch runs to the end and its results file equals the study's bit for bit."""
+    from taichi_flutter.runs.spec import dump_spec, load_spec
+    from taichi_flutter.study.batches import BatchesFailed, StudyBatch, run_batches
+    from taichi_flutter.study.config import StudyConfig
+    from taichi_flutter.study.time_cases import BatchPlan
+    from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.time.results import read_results
+
+    _, con = sequential_and_concurrent
+    config = StudyConfig(str(MODEL), str(RF), [85.0, 95.0, 105.0], dampings=(0.003,), duration=10.0)
+    batches = []
+    for geom in ("stress-stiffening", "large-deformation"):
+        spec = load_spec(con / f"results_{geom}_xi0.003.spec.toml")
+        batches.append(StudyBatch(geom, 0.003, BatchPlan(spec, None), tmp_path / f"results_{geom}_xi0.003.h5"))
+    dump_spec(batches[0].plan.spec, batches[0].spec_path)
+    batches[1].spec_path.write_text("spec_version = [\n")
+    logs = []
+    with pytest.raises(BatchesFailed) as err:
+        run_batches(load_model(MODEL), config, batches, workers=2, log=logs.append)
+    assert list(err.value.failures) == ["large-deformation xi = 0.003"]
+    assert "results_large-deformation_xi0.003.log" in err.value.failures["large-deformation xi = 0.003"]
+    assert any("large-deformation xi = 0.003: FAILED" in s for s in logs)
+    a, b = (read_results(d / "results_stress-stiffening_xi0.003.h5") for d in (tmp_path, con))
+    np.testing.assert_array_equal(a.recorders["mid_span"].data, b.recorders["mid_span"].data)
