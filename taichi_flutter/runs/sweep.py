@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from taichi_flutter.errors import UserError
 
-__all__ = ["SweepOptions", "SweepBatch", "SweepSummary", "plan_batches", "run_sweep", "DEFAULT_BATCH_SIZE"]
+__all__ = ["SweepOptions", "SweepBatch", "SweepSummary", "FailedCase", "plan_batches", "run_sweep", "DEFAULT_BATCH_SIZE"]
 
 DEFAULT_BATCH_SIZE = 8
 """One SIMD block of the explicit solver."""
@@ -71,6 +71,17 @@ class SweepBatch:
     @property
     def n_cases(self) -> int:
         return len(self.spec.cases)
+
+
+@dataclass(frozen=True)
+class FailedCase:
+    """A case that did not finish: ``case`` is its index in the ensemble (None: its batch failed, so it is
+    not in the ensemble)."""
+
+    batch: str
+    case_in_batch: int
+    case: int | None
+    reason: str
 
 
 @dataclass
@@ -207,8 +218,8 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
     for b in batches:
         o = outcomes.get(b.name)
         if o is not None and not o.ok:
-            out += [{"batch": b.name, "case_in_batch": c, "case": None, "reason": o.error.splitlines()[-1]
-                     if o.error else "failed"} for c in range(b.n_cases)]
+            reason = o.error.strip().splitlines()[-1] if o.error.strip() else "failed"
+            out += [FailedCase(b.name, c, None, reason) for c in range(b.n_cases)]
             continue
         res = read_results(b.output)
         stopped = {int(c): f"instability at t = {t:.6g} s, node {int(n)}" for c, t, n in
@@ -217,8 +228,7 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
         for c, why in enumerate(res.cases.get("failure", [""] * b.n_cases)):
             if why:
                 stopped.setdefault(c, str(why))
-        out += [{"batch": b.name, "case_in_batch": c, "case": first + c, "reason": why}
-                for c, why in sorted(stopped.items())]
+        out += [FailedCase(b.name, c, first + c, why) for c, why in sorted(stopped.items())]
         first += b.n_cases
     return out
 
@@ -276,12 +286,13 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
 
 def batch_problems(summary: SweepSummary) -> list:
     """The failed batches' names (their cases have ``case`` None in ``failed_cases``)."""
-    return sorted({f["batch"] for f in summary.failed_cases if f["case"] is None})
+    return sorted({f.batch for f in summary.failed_cases if f.case is None})
 
 
 def as_json(summary: SweepSummary) -> dict:
     d = {k: getattr(summary, k) for k in ("cases", "batches", "workers", "wall_s", "case_steps_per_s", "ensemble",
                                           "skipped_batches", "failed_cases", "dt", "outdir")}
+    d["failed_cases"] = [asdict(f) for f in summary.failed_cases]
     d["units"] = {"wall_s": "s", "dt": "s"}
     d["failed_batches"] = batch_problems(summary)
     return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in d.items()}

@@ -166,6 +166,25 @@ def test_killed_batch_is_retried_from_its_checkpoint(first_sweep, tmp_path, vict
         assert np.array_equal(a["data"].values, b["data"].values)  # bitwise, as if never killed
 
 
+def test_a_failing_batch_does_not_stop_the_others(first_sweep, tmp_path):
+    """A batch that fails in its worker (an unknown mode label, found by its modal analysis: exit 2, not
+    retried) is reported, the sweep exits 1, and the finished batch is in the ensemble, equal to the same
+    cases of the first sweep bitwise."""
+    out, summary, _ = first_sweep
+    args = ["sweep", str(MODEL), "--geometries", "large-deformation", "--duration", DURATION, "--dampings", "0.01",
+            *CASE_OPTIONS, "--perturb", "mode=X-Y-9,amplitude=0.1m", "--dt", repr(summary["dt"]), "--batch-size", "2",
+            "--workers", "2", "-o", str(tmp_path / "out"), "--json", str(tmp_path / "s.json"), "--quiet"]
+    p = cli(args)
+    assert p.returncode == 1 and "1 batches failed: b001" in p.stderr, p.stderr
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["failed_batches"] == ["b001"] and len(s["failed_cases"]) == 1
+    assert s["failed_cases"][0]["case"] is None and "X-Y-9" in s["failed_cases"][0]["reason"]
+    with xr.open_dataset(out / "ensemble.nc", engine="h5netcdf") as a, \
+            xr.open_dataset(tmp_path / "out/ensemble.nc", engine="h5netcdf") as b:
+        assert list(b["batch"].values) == ["b000", "b000"]
+        assert np.array_equal(a["data"].values[:2], b["data"].values)
+
+
 @pytest.mark.parametrize("extra, needles", [
     (["--geometries", "twisted"], ["--geometries", "twisted", "unknown geometry"]),
     (["--integrator", "leapfrog"], ["--integrator", "leapfrog", "unknown integrator"]),
