@@ -18,6 +18,7 @@ Rules a newcomer may question (``docs/sweeps.md``):
 from __future__ import annotations
 
 import argparse
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -233,6 +234,30 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
     return out
 
 
+def _watch_checkpoints(batches: list[SweepBatch], outcomes: dict, progress, stop, interval: float = 2.0):
+    """Report the steps of running batches from their checkpoint files until ``stop`` is set."""
+    import h5py
+
+    from taichi_flutter.runs.explicit_driver import checkpoint_path
+
+    seen: dict = {}
+    while not stop.wait(interval):
+        for b in batches:
+            path = checkpoint_path(b.output)
+            if b.name in outcomes or not path.is_file():
+                continue
+            try:
+                mtime = path.stat().st_mtime_ns
+                if seen.get(b.name) == mtime:
+                    continue
+                with h5py.File(path, "r") as f:  # written elsewhere and renamed into place: never half-written
+                    steps = int(f.attrs.get("step", 0)) * int(f.attrs.get("n_cases", 0))
+            except OSError:
+                continue
+            seen[b.name] = mtime
+            progress.running(b.name, steps)
+
+
 def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> SweepSummary:
     """Plan, run the batches not done yet, write the ensemble (``docs/sweeps.md``)."""
     from taichi_flutter.runs.dask_executor import BatchTask, DaskExecutor, batch_is_done
@@ -253,8 +278,11 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
     todo, skipped = [], []
     for b in batches:
         (skipped if batch_is_done(b.output, b.spec.sha256())[0] else todo).append(b)
+    from taichi_flutter.runs.batch import n_steps_of
+
     progress = SweepProgress(n_cases, cases_done=sum(b.n_cases for b in skipped), stream=stream,
-                             enabled=not opts.quiet)
+                             enabled=not opts.quiet,
+                             total_case_steps=sum(b.n_cases * n_steps_of(b.spec, float(b.spec.dt)) for b in todo))
     outcomes, workers = {}, 0
     if todo:
         tasks = [BatchTask(b.name, b.spec_path, b.spec.sha256(), b.output, b.n_cases,
@@ -269,9 +297,16 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
 
             def done(o):
                 outcomes[o.name] = o
-                progress.batch_done(o.n_cases, o.case_steps, failed=not o.ok)
+                progress.batch_done(o.name, o.n_cases, 0 if o.skipped else o.case_steps, failed=not o.ok)
 
-            ex.run_batches(tasks, on_done=done)
+            stop = threading.Event()
+            watcher = threading.Thread(target=_watch_checkpoints, args=(todo, outcomes, progress, stop), daemon=True)
+            watcher.start()
+            try:
+                ex.run_batches(tasks, on_done=done)
+            finally:
+                stop.set()
+                watcher.join()
         progress.close()
     finished = [b for b in batches if b.name not in outcomes or outcomes[b.name].ok]
     ensemble = None
