@@ -103,6 +103,27 @@ def test_sweep_equals_one_run_and_opens_with_xarray(first_sweep, tmp_path):
         assert read_results(out / "batches" / f"{b}.h5").attrs["spec_sha256"]
 
 
+def test_implicit_sweep_equals_one_run(tmp_path):
+    """--integrator hht: one case per batch (each batch runs its case in its worker's process), the ensemble
+    equals one `run` of both cases bitwise (the implicit solver is SciPy per case, nothing shared: a case
+    gives the same numbers alone as in a pool, tests/time/test_implicit_pool.py)."""
+    opts = ["--perturb", f"mode=V-S-1,amplitude=0.2:0.4:0.2m,node={MID}", "--damping-modes", "V-S-1,V-A-1",
+            "--record", f"nodes={MID},dofs=uz+rx+vz,every=1,name=mid", "--integrator", "hht", "--dt", "0.05",
+            "--duration", "0.5"]
+    out = tmp_path / "out"
+    p = cli(["sweep", str(MODEL), "--geometries", "large-deformation", "--dampings", "0.01", *opts,
+             "--batch-size", "1", "--workers", "2", "-o", str(out), "--quiet"])
+    assert p.returncode == 0, p.stderr
+    p = cli(["run", str(MODEL), "--geometry", "large-deformation", "--damping", "0.01", *opts, "-o",
+             str(tmp_path / "ref.h5"), "--quiet"])
+    assert p.returncode == 0, p.stderr
+    r = read_results(tmp_path / "ref.h5")
+    with xr.open_dataset(out / "ensemble.nc", engine="h5netcdf") as ens:
+        assert list(ens["integrator"].values) == ["hht", "hht"] and list(ens["batch"].values) == ["b000", "b001"]
+        assert np.array_equal(ens["time"].values, r.recorders["mid"].t)
+        assert np.array_equal(ens["data"].values, r.recorders["mid"].data)
+
+
 def test_rerun_after_completion_runs_nothing(first_sweep, tmp_path):
     out, summary, _ = first_sweep
     copy = tmp_path / "out"
