@@ -169,7 +169,9 @@ def _tail(log: Path) -> str:
 
 
 class DaskExecutor:
-    """Runs :class:`BatchTask` s on a Dask cluster. ``with DaskExecutor(workers=2) as ex: ex.run(tasks)``.
+    """Runs :class:`BatchTask` s on a Dask cluster: ``with DaskExecutor(workers=2) as ex:
+    ex.run_batches(tasks)``; ``map_cases(fn, items)`` is the run layer's Executor interface
+    (:mod:`taichi_flutter.runs.executor`) for any picklable ``fn``.
 
     workers : LocalCluster size (default: the cores of this machine); one task at a time per worker
         (``threads_per_worker=1``, worker processes), and cores // workers Taichi threads per batch.
