@@ -18,15 +18,16 @@ Rules a newcomer may question (``docs/sweeps.md``):
 from __future__ import annotations
 
 import argparse
+import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from taichi_flutter.errors import UserError
 
-__all__ = ["SweepOptions", "SweepBatch", "SweepSummary", "plan_batches", "run_sweep", "DEFAULT_BATCH_SIZE"]
+__all__ = ["SweepOptions", "SweepBatch", "SweepSummary", "FailedCase", "plan_batches", "run_sweep", "DEFAULT_BATCH_SIZE"]
 
 DEFAULT_BATCH_SIZE = 8
 """One SIMD block of the explicit solver."""
@@ -71,6 +72,17 @@ class SweepBatch:
     @property
     def n_cases(self) -> int:
         return len(self.spec.cases)
+
+
+@dataclass(frozen=True)
+class FailedCase:
+    """A case that did not finish: ``case`` is its index in the ensemble (None: its batch failed, so it is
+    not in the ensemble)."""
+
+    batch: str
+    case_in_batch: int
+    case: int | None
+    reason: str
 
 
 @dataclass
@@ -207,8 +219,8 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
     for b in batches:
         o = outcomes.get(b.name)
         if o is not None and not o.ok:
-            out += [{"batch": b.name, "case_in_batch": c, "case": None, "reason": o.error.splitlines()[-1]
-                     if o.error else "failed"} for c in range(b.n_cases)]
+            reason = o.error.strip().splitlines()[-1] if o.error.strip() else "failed"
+            out += [FailedCase(b.name, c, None, reason) for c in range(b.n_cases)]
             continue
         res = read_results(b.output)
         stopped = {int(c): f"instability at t = {t:.6g} s, node {int(n)}" for c, t, n in
@@ -217,10 +229,33 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
         for c, why in enumerate(res.cases.get("failure", [""] * b.n_cases)):
             if why:
                 stopped.setdefault(c, str(why))
-        out += [{"batch": b.name, "case_in_batch": c, "case": first + c, "reason": why}
-                for c, why in sorted(stopped.items())]
+        out += [FailedCase(b.name, c, first + c, why) for c, why in sorted(stopped.items())]
         first += b.n_cases
     return out
+
+
+def _watch_checkpoints(batches: list[SweepBatch], outcomes: dict, progress, stop, interval: float = 2.0):
+    """Report the steps of running batches from their checkpoint files until ``stop`` is set."""
+    import h5py
+
+    from taichi_flutter.runs.explicit_driver import checkpoint_path
+
+    seen: dict = {}
+    while not stop.wait(interval):
+        for b in batches:
+            path = checkpoint_path(b.output)
+            if b.name in outcomes or not path.is_file():
+                continue
+            try:
+                mtime = path.stat().st_mtime_ns
+                if seen.get(b.name) == mtime:
+                    continue
+                with h5py.File(path, "r") as f:  # written elsewhere and renamed into place: never half-written
+                    steps = int(f.attrs.get("step", 0)) * int(f.attrs.get("n_cases", 0))
+            except OSError:
+                continue
+            seen[b.name] = mtime
+            progress.running(b.name, steps)
 
 
 def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> SweepSummary:
@@ -243,8 +278,11 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
     todo, skipped = [], []
     for b in batches:
         (skipped if batch_is_done(b.output, b.spec.sha256())[0] else todo).append(b)
+    from taichi_flutter.runs.batch import n_steps_of
+
     progress = SweepProgress(n_cases, cases_done=sum(b.n_cases for b in skipped), stream=stream,
-                             enabled=not opts.quiet)
+                             enabled=not opts.quiet,
+                             total_case_steps=sum(b.n_cases * n_steps_of(b.spec, float(b.spec.dt)) for b in todo))
     outcomes, workers = {}, 0
     if todo:
         tasks = [BatchTask(b.name, b.spec_path, b.spec.sha256(), b.output, b.n_cases,
@@ -259,9 +297,16 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
 
             def done(o):
                 outcomes[o.name] = o
-                progress.batch_done(o.n_cases, o.case_steps, failed=not o.ok)
+                progress.batch_done(o.name, o.n_cases, 0 if o.skipped else o.case_steps, failed=not o.ok)
 
-            ex.run_batches(tasks, on_done=done)
+            stop = threading.Event()
+            watcher = threading.Thread(target=_watch_checkpoints, args=(todo, outcomes, progress, stop), daemon=True)
+            watcher.start()
+            try:
+                ex.run_batches(tasks, on_done=done)
+            finally:
+                stop.set()
+                watcher.join()
         progress.close()
     finished = [b for b in batches if b.name not in outcomes or outcomes[b.name].ok]
     ensemble = None
@@ -276,12 +321,13 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
 
 def batch_problems(summary: SweepSummary) -> list:
     """The failed batches' names (their cases have ``case`` None in ``failed_cases``)."""
-    return sorted({f["batch"] for f in summary.failed_cases if f["case"] is None})
+    return sorted({f.batch for f in summary.failed_cases if f.case is None})
 
 
 def as_json(summary: SweepSummary) -> dict:
     d = {k: getattr(summary, k) for k in ("cases", "batches", "workers", "wall_s", "case_steps_per_s", "ensemble",
                                           "skipped_batches", "failed_cases", "dt", "outdir")}
+    d["failed_cases"] = [asdict(f) for f in summary.failed_cases]
     d["units"] = {"wall_s": "s", "dt": "s"}
     d["failed_batches"] = batch_problems(summary)
     return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in d.items()}
