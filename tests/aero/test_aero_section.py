@@ -36,11 +36,29 @@ def test_lee_price_wong_time_integration(lpw_section, jones_rf_shared):
 
 
 def test_taichi_time_integration_matches_numpy(lpw_section, jones_rf_level):
+    """The Taichi kernel and the NumPy loop of the same scheme agree to their round-off grown over the run.
+
+    Derivation of the tolerance. The two sides do not run the same arithmetic: NumPy solves the 2x2 step
+    by LU (``np.linalg.solve``), Taichi by the closed-form inverse, and LLVM contracts products into FMAs
+    according to the host CPU. One step can therefore differ by about ``2 cond(A)`` ulps from the solve
+    (``A = M_eff/dt^2 + ...``, cond(A) ~ cond(M) = 6.2 here) plus ~8 ulps from the right-hand side (four
+    2x2 matrix-vector products and their sum, terms of the size of the state): ``c = 2 cond(M) + 8`` ~ 20
+    ulps of the state per step. The scheme is linear at a fixed amplitude level and the response is one
+    dominant mode, so a difference introduced at step k grows (7 m/s, above flutter at 6.29) or decays
+    (5 m/s) like the response itself: after n steps it is at most ``n c eps`` of the response's peak
+    (a systematic, not random, per-step difference, hence n and not sqrt(n)). Here n = 955, so the
+    tolerance is 4.3e-12 of the peak. Measured: 1.28e-12 (alpha) and 7.5e-13 (h) of the peak on an AVX-512
+    Xeon (about 6 ulps per step), below 1e-12 on the development machine; a bound of 1e-12 failed on the
+    former. The time-step error of the scheme (second order, dt = T_a/200: frequency error (w dt)^2/24 =
+    4e-5, ~1e-3 of the amplitude in phase after the 4.8 periods) is eight orders larger, so this still proves the two implementations integrate the same equations."""
     model, _ = jones_rf_level
     a = simulate_section(lpw_section, model, [5.0, 7.0], duration=30.0, backend="taichi")
     b = simulate_section(lpw_section, model, [5.0, 7.0], duration=30.0, backend="numpy")
-    np.testing.assert_allclose(a.alpha, b.alpha, rtol=0, atol=1e-12 * np.max(np.abs(b.alpha)))
-    np.testing.assert_allclose(a.h, b.h, rtol=0, atol=1e-12 * np.max(np.abs(b.h)))
+    n_steps = int(round(30.0 / b.dt))
+    per_step_ulps = 2.0 * np.linalg.cond(lpw_section.structural_matrices()[0]) + 8.0
+    tol = n_steps * per_step_ulps * np.finfo(float).eps
+    np.testing.assert_allclose(a.alpha, b.alpha, rtol=0, atol=tol * np.max(np.abs(b.alpha)))
+    np.testing.assert_allclose(a.h, b.h, rtol=0, atol=tol * np.max(np.abs(b.h)))
 
 
 def test_elastic_axis_transfer_consistent():

@@ -67,6 +67,12 @@ def test_forced_motion_between_levels_interpolates_eq33(jones_rf_level):
 
 
 def test_taichi_funcs_match_numpy_reference(jones_rf_shared):
+    """The Taichi functions (bracket, aerodynamic matrices, lag force, lag advance) equal the NumPy
+    reference to 1e-13 relative (1e-12 absolute floor for entries that cancel to ~0; 1e-15 on lag states
+    of size ~1e-2). One evaluation, no recursion: each entry is a sum of a few RF terms (A1..A3 and two
+    lags, times U/B powers and rho), ~20 rounded operations, so two operation orders or FMA contractions
+    differ by ~20 eps = 4e-15 of the entry's terms; 1e-13 leaves a margin for terms that partly cancel.
+    Measured: 6e-16 relative on every entry."""
     import taichi as ti
 
     from taichi_flutter.aero import ti_funcs as tf
@@ -160,6 +166,10 @@ def test_tracker_follows_growing_envelope_with_one_period_lag():
 
 
 def test_tracker_frozen_and_taichi_match():
+    """Frozen amplitudes are returned as given; the Taichi tracker equals the NumPy one over 667 updates to
+    1e-14 relative. The tracker is a contracting filter (each update keeps a share w = 0.5 of the previous
+    estimate), so the ~5 ulps by which one update can differ between the two codes are not accumulated:
+    the difference stays below 5 eps / (1 - w) = 2.2e-15 of the amplitude. Measured: 1.1e-16."""
     import taichi as ti
 
     from taichi_flutter.aero import ti_funcs as tf

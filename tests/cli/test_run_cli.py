@@ -92,9 +92,9 @@ class Interrupted(Exception):
 
 @pytest.fixture()
 def same_modes(monkeypatch):
-    """Every run in this process gets the same modal analysis. ARPACK's start vector is random (its seed
-    advances from call to call within a process), so two runs here would start from perturbations equal only
-    to round-off, which a nonlinear run grows to ~1e-12 by the end; separate processes start alike."""
+    """Every run in this process gets the modal analysis of the first (it saves the repeated eigensolves;
+    the start vector of ARPACK is fixed, so the modes, and the runs started from them, are the same with or
+    without it)."""
     from taichi_flutter.fem import modal
 
     real, memo = modal.modal_analysis, {}

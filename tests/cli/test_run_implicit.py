@@ -140,8 +140,8 @@ def test_implicit_results_file_like_the_explicit_one(pair):
 
 @pytest.fixture()
 def one_modal_analysis(monkeypatch):
-    """The modes of the first run for every later run of this process: ARPACK's random start vector differs
-    from call to call, so two runs would start from perturbations equal only to round-off."""
+    """The modes of the first run for every later run of this process (it saves the repeated eigensolves;
+    ARPACK's start vector is fixed, so the modes are the same with or without it)."""
     from taichi_flutter.commands import run as run_command
 
     compute, seen = run_command.ModeBook._compute, {}

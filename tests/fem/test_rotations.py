@@ -59,7 +59,15 @@ def _vectors(rng, n_random=40):
 
 
 def test_taichi_matches_numpy():
-    """Taichi and NumPy twins agree to round-off (1e-13 absolute on O(1) quantities)."""
+    """Taichi and NumPy twins agree to round-off: 1e-14 absolute on exp and J_l, 1e-13 on J_l^-1 and its
+    derivative, 1e-12 on log (O(1) quantities, |theta| <= pi).
+
+    Each is a closed form of at most ~40 rounded operations on O(1) values, well conditioned on the whole
+    range (series below the switch angles, Shepperd's quaternion and atan2 in log), so an evaluation is
+    exact to ~40 u = 20 eps of its scale and two evaluations (other operation order, FMA contraction by the
+    host CPU) differ by at most ~40 eps = 9e-15 of it: the bounds hold on any CPU, the looser ones (J_l^-1
+    divides by 1 - cos near 2 pi; log's pi neighbourhood) with room. Measured: 4.4e-16 (exp, log),
+    2.2e-16 (J_l), 1.1e-16 (J_l^-1), 8.9e-16 (derivative)."""
     rng = np.random.default_rng(0)
     theta = _vectors(rng)
     m = rng.normal(size=theta.shape)

@@ -75,8 +75,12 @@ def _set(k, name, arr):
 
 @pytest.mark.parametrize("fast", [False, True])
 def test_lane_beam_force_equals_scalar_element(lane_kernels, fast):
-    """8 random large-rotation states of one beam as lanes vs ElementKernels (scalar): 1e-13 relative.
-    fast=True: small local rotations (< 0.3 rad, the series path's domain) on top of a large rigid turn."""
+    """8 random large-rotation states of one beam as lanes vs ElementKernels (scalar): 1e-13 of the
+    largest force. fast=True: small local rotations (< 0.3 rad, the series path's domain) on top of a
+    large rigid turn. One evaluation of the corotational force, a few hundred rounded operations, but
+    well conditioned (the local deformations are O(0.1-1) rad, no cancellation of large terms): the two
+    codes (lane vectors vs NumPy, other order and FMA use) differ by ~100 eps = 2e-14 of the force at most.
+    Measured: 1.1e-16 and 1.7e-16 (fast path) absolute, 5e-4 and 5e-3 of the bound."""
     k = lane_kernels
     rng = np.random.default_rng(3 + fast)
     X1, X2 = np.zeros(3), np.array([1.3, 0.4, -0.2])
@@ -105,7 +109,9 @@ def test_lane_beam_force_equals_scalar_element(lane_kernels, fast):
 
 def test_lane_log_general_and_fast(lane_kernels):
     """Rotation vector of the lane log (general path up to 3.1 rad, series path below 0.5 rad) vs
-    rotations.np_log_so3: 1e-14 absolute."""
+    rotations.np_log_so3: 1e-14 absolute. Both use Shepperd's quaternion and 2 atan2(|v|, w), well
+    conditioned up to pi, ~30 rounded operations: ~15 eps = 3.3e-15 relative to |theta| <= 3.1 gives 1e-14.
+    Measured 4.4e-16."""
     k = lane_kernels
     rng = np.random.default_rng(7)
     big, small = _rot(rng, 3.1, W), _rot(rng, 0.49, W)

@@ -123,13 +123,25 @@ def test_small_suspension_does_not_drift():
 
 
 def test_case_alone_equals_case_in_batch(cable_model):
-    """Case i run alone equals case i inside a batch of 16 (per-case damping and perturbation amplitudes)
-    to 1e-12 relative (same 8-lane code: lanes do not mix; measured 0). The default single-case path
-    (1 lane, scalar code) is differently contracted arithmetic (LLVM targets the host CPU, so FMA use differs
-    by machine): its round-off, grown over 2000 large-deformation steps, was 2e-12 of the response on the dev
-    machine and 1.06e-10 on the CI machine; it is held to 1e-8, still orders below any discretisation
-    error (halving dt changes this response by 6e-4 of its amplitude)."""
+    """Case i run alone equals case i inside a batch of 16 (per-case damping and perturbation amplitudes).
+
+    Alone on 8 lanes: the same 8-lane code on the same lanes as the batch (lanes do not mix), so equal to
+    round-off of nothing; held to 1e-12 relative (measured 0, bitwise).
+
+    The default single-case path (1 lane, scalar code) is different arithmetic: LLVM targets the host CPU,
+    so FMA contraction and vector width differ from the 8-lane code and by machine. Its tolerance is
+    derived from this run's sensitivity to round-off, measured here: the same alone run with the
+    perturbation amplitude changed by one ulp gives ``s1`` (relative to the response; 3.6e-11 on an AVX-512
+    Xeon, an amplification of 1.6e5 over 2000 steps of
+    this nonlinear cable-beam response). One step of the two codes differs by about c = 10 ulps of the state (the
+    update's two multiply-adds plus the force's difference, scaled by (omega dt)^2 <= 1 at half the
+    critical step). Differences made at different steps do not align (the measured difference is a few
+    times ``s1``, far below ``n c s1``), so they add as a random walk: ``sqrt(n) c s1`` (1.6e-8 with the
+    value above). Measured: 2e-12 (development machine), 1.06e-10 (CI machine), 2.9e-10 (AVX-512 Xeon). The
+    discretisation error is orders above either: halving dt changes this response by 6e-4 of its
+    amplitude."""
     C = 16
+    n_steps = 2000
     amps = np.linspace(0.01, 0.3, C)
     alpha = np.linspace(0.0, 0.05, C)
     beta = np.linspace(0.0, 2e-4, C)
@@ -138,13 +150,20 @@ def test_case_alone_equals_case_in_batch(cable_model):
                            f_ext=system.external_force("dead"))
     batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta))
     dt = 0.5 * batch.critical_dt()
-    rb = batch.run(2000, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
-    for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, 1e-8)):
+    rb = batch.run(n_steps, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
+
+    def alone(i, lanes, amplitude):
         one = ExplicitSolver(system, 1, "large-deformation", load_case="dead", rayleigh=(alpha[i], beta[i]),
                              lanes=lanes)
-        r1 = one.run(2000, dt, state=one.initial_state(mode=1, amplitude=amps[i], modes=modes))
+        r1 = one.run(n_steps, dt, state=one.initial_state(mode=1, amplitude=amplitude, modes=modes))
+        return r1.state.u[0] - one.initial.u
+
+    du9 = rb.state.u[9] - batch.initial.u
+    s1 = np.abs(alone(9, 8, amps[9] * (1 + np.finfo(float).eps)) - du9).max() / np.abs(du9).max()
+    scalar_tol = np.sqrt(n_steps) * 10 * max(s1, np.finfo(float).eps)  # no amplification: s1 = eps
+    for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, scalar_tol)):
         du = rb.state.u[i] - batch.initial.u
-        np.testing.assert_allclose(r1.state.u[0] - one.initial.u, du, rtol=0, atol=tol * np.abs(du).max())
+        np.testing.assert_allclose(alone(i, lanes, amps[i]), du, rtol=0, atol=tol * np.abs(du).max())
 
 
 def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):

@@ -62,7 +62,10 @@ def test_frame_sway_matches_opensees_newmark(geometry):
     """Sway (10 % drift, twist) from a velocity field growing with height: top-corner displacement
     history over 1.3 periods. Peak within 0.1 % (1 % asked; 1e-5 measured) and the whole history within
     0.1 % of the peak (2e-4 measured); linear geometry (both sides linear) agrees to 1e-6 (1e-13). The
-    large-deformation response differs from the linear one by more than three times that."""
+    large-deformation response differs from the linear one by more than three times that. Linear: the same
+    linear Newmark recursion on both sides, so only round-off (and OpenSees' NormDispIncr test at 1e-12 m,
+    1e-11 of the peak) separates them; 1e-6 of the peak is kept as a bound that no CPU's round-off
+    (120 solves at ~cond(K_eff) eps each: 3e-9 even at cond 1e5) or test tolerance comes near."""
     model, tops = portal_frame()
     system = StructuralSystem(model)
     z = model.coords[:, 2] / H

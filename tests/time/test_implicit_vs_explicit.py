@@ -227,7 +227,12 @@ def test_implicit_fixed_pattern_matrices_equal_the_shared_library():
     products of the shared library to round-off (1e-13 of the largest entry): the constraint map T, the tangent
     ``StructuralSystem.evaluate(...).K`` (element matrices, springs, ``T^T K T``, rigid-link term), the
     mass ``T^T M(R) T``, the rigid-link term of another force, ``A P`` with ``P = J_l(theta)^-1`` on every
-    independent rotation, and ``T^T A T`` of a full-DOF external (aerodynamic) tangent."""
+    independent rotation, and ``T^T A T`` of a full-DOF external (aerodynamic) tangent. The internal force
+    is the same code on both sides (the same element kernels and assembler): bitwise. The matrices are the
+    same products summed in another order (element contributions straight into the pattern vs sparse
+    products): an entry is a sum of at most ~50 products of element entries (12x12 blocks, a node joined by
+    up to 6 elements, T with rigid-link arms), so the orders differ by at most ~50 eps = 1.1e-14 of the sum
+    of the magnitudes, itself at most a few times the largest entry: 1e-13."""
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.time.implicit import ImplicitSolver
