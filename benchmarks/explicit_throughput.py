@@ -7,7 +7,7 @@ per-node state (``SyntheticLagStates``: 112 lag states per deck node per case), 
 
 Reported per C: case-steps/s (wall clock) and per CPU-second of this process (the machine may be shared:
 the load average is printed), estimated flops and bytes per case-step (operation counts of the kernel's
-parts, bytes of the fields it streams) and the fractions of the machine bounds of TAICHI_NOTES.md
+parts, bytes of the fields it streams) and the fractions of the machine bounds of docs/taichi-performance.md
 (FP64 150 GFLOP/s, L3 42 GB/s, 2 cores) and of this CPU's nominal FP64 peak. JSON keys
 ``case_steps_per_s`` (C = 16), ``opensees_case_steps_per_s``, ``ratio``, plus the per-C table.
 """
@@ -27,8 +27,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-NOTES_FLOPS = 150e9  # TAICHI_NOTES.md: FP64 peak, 2 cores, AVX-512 FMA
-NOTES_L3 = 42e9  # TAICHI_NOTES.md: L3 bandwidth, 2 cores
+NOTES_FLOPS = 150e9  # docs/taichi-performance.md: FP64 peak, 2 cores, AVX-512 FMA
+NOTES_L3 = 42e9  # docs/taichi-performance.md: L3 bandwidth, 2 cores
 
 # floating-point operations per lane of the kernel's parts (counted from the code: a multiply-add is 2)
 FLOPS = {

@@ -2,7 +2,7 @@
 
 Taichi is initialised lazily on the first call of :func:`init` (float64, CPU by default, offline kernel
 cache inside the checkout or at ``$TI_OFFLINE_CACHE_FILE_PATH``). Calling ``ti.init`` twice invalidates
-every field made before it (TAICHI_NOTES.md), so every module of this package goes through :func:`init`
+every field made before it (docs/taichi-performance.md), so every module of this package goes through :func:`init`
 and nothing else in the package calls ``ti.init``.
 """
 

@@ -94,7 +94,7 @@ def aero_loads_to_nodal(L, D, M) -> np.ndarray:
 #     "b" (the paper's Eq. 2, half-width: l = b = B/2, k = b omega / U);
 #   * the force normalisation: lift/drag per unit span = 0.5 rho U^2 * c_F * [...], moment
 #     0.5 rho U^2 * c_M * [...] with (c_F, c_M) = (B, B^2) for "B" and (2b, 2b^2) for "b" (Eq. 2);
-#   * the vertical sign: "down" (Scanlan, REFERENCES.md: h and L positive downward) or "up" (h and L
+#   * the vertical sign: "down" (Scanlan, docs/references.md: h and L positive downward) or "up" (h and L
 #     positive upward, the package's internal sense). alpha and M are nose-up, p and D downwind in all.
 # A term then reads  F = 0.5 rho U^2 c_F * kappa^n * FD * (l^e * motion-term), with
 #   velocity terms: kappa h'/U, kappa p'/U, kappa l alpha'/U   (n = 1; e = 0, 0, 1)
@@ -120,7 +120,7 @@ AERO_FORCES = ("L", "D", "M")
 AERO_MOTIONS = ("h", "p", "alpha")
 
 FD_CONVENTIONS = {
-    "B-down": ("B", "down"),  # Scanlan & Tomko / REFERENCES.md form
+    "B-down": ("B", "down"),  # Scanlan & Tomko / docs/references.md form
     "B-up": ("B", "up"),  # canonical internal form
     "b-down": ("b", "down"),  # the paper's Eq. 2 with h, L positive downward
     "b-up": ("b", "up"),  # the paper's Eq. 2 with h, L positive upward

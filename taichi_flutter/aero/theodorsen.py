@@ -4,7 +4,7 @@ quasi-steady FDs from static coefficients.
 References
 ----------
 Theodorsen, T. (1935), NACA Report 496. Scanlan, R.H. & Tomko, J.J. (1971), J. Eng. Mech. Div. 97
-(flat-plate FDs in B-based form; REFERENCES.md lists them with h and L positive downward). Jones, R.T.
+(flat-plate FDs in B-based form; docs/references.md lists them with h and L positive downward). Jones, R.T.
 (1940), NACA Report 681 (two-exponential approximation of Wagner's function).
 """
 
@@ -64,7 +64,7 @@ def flat_plate_fds(K, circulation: str = "theodorsen", convention: str = "B-down
     circulation : {"theodorsen", "jones"}
         Exact C(k) or Jones' approximation.
     convention : str
-        Output FD convention (``conventions.FD_CONVENTIONS``); the formulas are those of REFERENCES.md in
+        Output FD convention (``conventions.FD_CONVENTIONS``); the formulas are those of docs/references.md in
         "B-down" form, converted with :func:`taichi_flutter.conventions.convert_fds`.
     """
     if circulation not in CIRCULATION:

@@ -10,7 +10,7 @@ element's reference local frame (e1 axis, e2, e3 bending axes):
   explicit critical time step.
 
 The floor (also in ``docs/structural-core.md``): with nodal rotary inertia ``J = a m L^3`` a lumped
-Euler-Bernoulli element has ``omega_max^2 = EI/(m L^4) max(48 + 6/a, 2/a)`` (REFERENCES.md), so J -> 0
+Euler-Bernoulli element has ``omega_max^2 = EI/(m L^4) max(48 + 6/a, 2/a)`` (docs/references.md), so J -> 0
 gives dt -> 0. ``a`` is raised only as far as needed for the rotational term ``6/a EI/(m L^4)`` (and
 ``2/a``) not to exceed ``(ROTARY_FLOOR_MARGIN * omega_t)^2``, with ``omega_t`` the highest *translational*
 element frequency in the model (axial waves in cables, hangers and beams, transverse beam bending) and

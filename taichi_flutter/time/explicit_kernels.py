@@ -1,6 +1,6 @@
 """Taichi kernels of the explicit central-difference solver (:mod:`taichi_flutter.time.explicit`).
 
-Layout (``docs/explicit-solver.md``, TAICHI_NOTES.md)
+Layout (``docs/explicit-solver.md``, docs/taichi-performance.md)
 -----------------------------------------------------
 * Cases are SIMD lanes: every per-case value is a ``ti.Vector(W)`` (W = 8 by default), cases ``8 b .. 8 b
   + 7`` form *block* ``b``. State fields are ``ti.Vector.field(W)`` of shape ``(n_blocks, n_nodes, k)``.

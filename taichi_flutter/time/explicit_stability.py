@@ -1,7 +1,7 @@
 """Critical time step of the explicit central-difference solver.
 
 Undamped central differences are stable for ``dt <= 2/omega_max``; with a damping ratio ``xi`` at
-``omega_max`` the limit is ``dt <= (2/omega_max)(sqrt(1 + xi^2) - xi)`` (REFERENCES.md). This holds for
+``omega_max`` the limit is ``dt <= (2/omega_max)(sqrt(1 + xi^2) - xi)`` (docs/references.md). This holds for
 the solver's lagged-velocity damping exactly: the modal recursion ``u+ - 2u + u- + 2 xi h (u - u-) +
 h^2 u = 0`` (``h = omega dt``) has its roots in the unit disc iff ``h < 2(sqrt(1 + xi^2) - xi)``
 (Jury's test: ``p(-1) = 4 - 4 xi h - h^2 > 0``). With Rayleigh damping ``xi(omega) = alpha/(2 omega) +
@@ -20,7 +20,7 @@ masses, secondary dead load and rigid-link clusters only lower it):
   element mass ``m L`` (``dt = L/c`` for the axial wave);
 * beam: axial ``(2/L) sqrt(EA/m)``, torsion ``(2/L) sqrt(GJ/I_p)``, bending in each plane
   ``sqrt(EI/(m L^4) max(48 + 6/a, 2/a))`` with the element's own nodal rotary inertia ``J = a m L^3``
-  (lumped Euler-Bernoulli element, REFERENCES.md);
+  (lumped Euler-Bernoulli element, docs/references.md);
 * grounded spring: ``sqrt(k/m_node)`` (the node's whole lumped mass).
 
 The bound is conservative (a few per cent to tens of per cent above the assembled ``omega_max``, see

@@ -10,7 +10,7 @@ from taichi_flutter.cli import main
 
 MODELS = Path(__file__).resolve().parents[2] / "models" / "aero"
 # Hodges & Pierce section in SI: b = 1 m, rho = 1.225, mu = 20, r^2 = 6/25, f_a = 1 Hz, sigma = 0.4:
-# U_cr = 2.1839 b w_a = 13.722 m/s, f = 0.6490 f_a (REFERENCES.md, exact Theodorsen)
+# U_cr = 2.1839 b w_a = 13.722 m/s, f = 0.6490 f_a (docs/references.md, exact Theodorsen)
 M = 20 * np.pi * 1.225
 HP = ["--B", "2", "--m", f"{M}", "--I", f"{0.24 * M}", "--fh", "0.4", "--fa", "1.0", "--a", "-0.2", "--xa", "0.1"]
 

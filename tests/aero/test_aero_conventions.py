@@ -41,7 +41,7 @@ def test_unknown_convention_named():
 @pytest.mark.parametrize("conv", ["B-down", "b-up", "b-down", "B-up"])
 def test_same_physical_data_same_flutter_speed(tmp_path, hodges_section, conv):
     """Theodorsen flat-plate FDs written in any convention give the Hodges-Pierce flutter speed
-    U/(b w_a) = 2.1839 (REFERENCES.md) and the same value to 1e-6 whichever convention they were given in."""
+    U/(b w_a) = 2.1839 (docs/references.md) and the same value to 1e-6 whichever convention they were given in."""
     Vr = np.linspace(2.0, 40.0, 120)
     K = 2 * np.pi / Vr
     fds = flat_plate_fds(K, "theodorsen", conv)

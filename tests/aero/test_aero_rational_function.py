@@ -10,7 +10,7 @@ from taichi_flutter.aero.fd import FDTable
 
 @pytest.mark.parametrize("fixture", ["jones_rf_level", "jones_rf_shared"])
 def test_two_lag_fit_recovers_jones_lags(request, fixture):
-    # REFERENCES.md: Jones' Wagner approximation makes the flat plate exactly of Roger form with B-based
+    # docs/references.md: Jones' Wagner approximation makes the flat plate exactly of Roger form with B-based
     # lags 0.091 and 0.6 (= 2 x 0.0455, 2 x 0.3)
     model, report = request.getfixturevalue(fixture)
     for comp, lags in report.levels[0].lags.items():

@@ -1,6 +1,6 @@
 """2-DOF section flutter: p-k (frequency domain) and time integration with RF lag states.
 
-References (REFERENCES.md): Lee, Price & Wong (1999) U/(b w_a) = 6.2851 with Jones aerodynamics
+References (docs/references.md): Lee, Price & Wong (1999) U/(b w_a) = 6.2851 with Jones aerodynamics
 (w/w_a = 0.5282), exact Theodorsen 6.2566; Hodges & Pierce: Theodorsen 2.1839 (0.6490), Jones 2.1704
 (0.6443). Tolerance 0.5 % as asked of the method.
 """

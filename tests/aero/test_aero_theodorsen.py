@@ -1,4 +1,4 @@
-"""Closed-form aerodynamics against REFERENCES.md (Theodorsen 1935; Scanlan & Tomko 1971; Jones 1940)."""
+"""Closed-form aerodynamics against docs/references.md (Theodorsen 1935; Scanlan & Tomko 1971; Jones 1940)."""
 
 import numpy as np
 import pytest
@@ -15,7 +15,7 @@ def test_theodorsen_function_table(k, F, G):
 
 
 def test_flat_plate_fds_scanlan_table_at_Vr_10():
-    # REFERENCES.md: U/(fB) = 10, Scanlan B-based, h and L down
+    # docs/references.md: U/(fB) = 10, Scanlan B-based, h and L down
     ref = {"H1": -6.582, "H2": -1.322, "H3": -10.920, "H4": -0.203,
            "A1": 1.646, "A2": -0.919, "A3": 2.779, "A4": 0.444}
     d = flat_plate_fds(2 * np.pi / 10, "theodorsen", "B-down")

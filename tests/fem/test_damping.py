@@ -1,4 +1,4 @@
-"""Rayleigh damping coefficients (paper Eqs. 14-15) against their defining property and REFERENCES.md."""
+"""Rayleigh damping coefficients (paper Eqs. 14-15) against their defining property and docs/references.md."""
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ def test_rayleigh_reproduces_both_target_ratios(xi_i, xi_j):
 
 
 def test_equal_ratios_closed_form():
-    """REFERENCES.md: alpha = 2 xi w1 w2/(w1+w2), beta = 2 xi/(w1+w2)."""
+    """docs/references.md: alpha = 2 xi w1 w2/(w1+w2), beta = 2 xi/(w1+w2)."""
     w1, w2, xi = 0.7, 1.9, 0.003
     a, b = rayleigh_coefficients(w1, w2, xi, xi)
     assert a == pytest.approx(2 * xi * w1 * w2 / (w1 + w2), rel=1e-14)

@@ -372,7 +372,7 @@ def _cantilever_tip_moment(t, steps, ne=20):
 
 @pytest.mark.parametrize("t, ux, uy", [(np.pi / 2, -0.36338, 0.63662), (np.pi, -1.0, 0.63662), (2 * np.pi, -1.0, 0.0)])
 def test_cantilever_tip_moment_elastica(t, ux, uy):
-    """Euler elastica under a tip moment (Simo & Vu-Quoc 1986; REFERENCES.md): tip at (sin t/t - 1,
+    """Euler elastica under a tip moment (Simo & Vu-Quoc 1986; docs/references.md): tip at (sin t/t - 1,
     (1 - cos t)/t) within 1e-3 L with 20 elements (discretisation error), t = 2 pi closes the circle;
     the result does not depend on the number of load steps (8 vs 16: 1e-8); Newton with the
     consistent tangent converges in every step, in <= 8 iterations with 16 steps."""

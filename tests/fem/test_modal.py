@@ -1,4 +1,4 @@
-"""Natural frequencies against closed forms (REFERENCES.md; Blevins, Formulas for natural frequency)."""
+"""Natural frequencies against closed forms (docs/references.md; Blevins, Formulas for natural frequency)."""
 
 import numpy as np
 import pytest

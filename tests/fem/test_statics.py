@@ -1,4 +1,4 @@
-"""Large-deflection statics of the corotational beam against closed forms (REFERENCES.md)."""
+"""Large-deflection statics of the corotational beam against closed forms (docs/references.md)."""
 
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """OpenSeesPy peer model (taichi_flutter.io.opensees) against closed forms; independent of our solvers.
 
 Oracles: Euler-Bernoulli cantilever (beta_1 L = 1.8751040687), uniform-shaft torsion, taut string and
-Mattiasson's elastica (all from /work/shared/REFERENCES.md or textbooks, as stated per test).
+Mattiasson's elastica (all from docs/references.md or textbooks, as stated per test).
 """
 
 import numpy as np
@@ -106,7 +106,7 @@ def test_nodal_masses_override_matches_element_lumping():
 
 # --- (2) taut prestressed cable ------------------------------------------------------------------------
 def test_taut_cable_first_frequency():
-    """corotTruss cable, prestress H via unstressed length: f1 = (1/2L) sqrt(H/m) (REFERENCES.md: taut string).
+    """corotTruss cable, prestress H via unstressed length: f1 = (1/2L) sqrt(H/m) (docs/references.md: taut string).
 
     Within 1 % (lumped string on 20 elements: -0.10 %); both transverse planes; the tension in every
     element equals EA (L - L_u)/L_u exactly (the InitStrainMaterial mapping).
@@ -161,7 +161,7 @@ def test_tension_only_truss_carries_no_compression():
 # --- (3) large deflection: Mattiasson ------------------------------------------------------------------
 def test_mattiasson_cantilever_tip_load():
     """20 Corotational beams, dead tip load alpha = P L^2/EI = 2: w/L = 0.49346, u/L = 0.16064
-    (Mattiasson 1981, REFERENCES.md); within 1 % (inextensible: EA L^2/EI = 1e6)."""
+    (Mattiasson 1981, docs/references.md); within 1 % (inextensible: EA L^2/EI = 1e6)."""
     L, EI = 1.0, 1.0e3
     P = 2.0 * EI / L**2
     model = _cantilever(20, L, section={"A": 100.0, "Iy": EI / E, "Iz": EI / E, "J": EI / G},

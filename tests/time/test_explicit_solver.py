@@ -77,7 +77,7 @@ def cable_model():
 def test_mattiasson_dynamic_relaxation():
     """Large-deformation dynamic relaxation (mass-proportional damping near critical for mode 1) under
     the dead tip load alpha = P L^2/EI = 5 reaches Mattiasson's (1981) tip w/L = 0.71379, u/L = 0.38763
-    (REFERENCES.md) within 0.5 % (20 elements, as the static test)."""
+    (docs/references.md) within 0.5 % (20 elements, as the static test)."""
     model = cantilever(20, force=-5.0)
     system = StructuralSystem(model)
     w1 = modal_analysis(system, 1).omega[0]
@@ -191,7 +191,7 @@ def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
 
 
 def test_power_iteration_against_lumped_beam_closed_form():
-    """Power iteration on a free-free lumped beam element pair vs REFERENCES.md's omega_max^2 =
+    """Power iteration on a free-free lumped beam element pair vs docs/references.md's omega_max^2 =
     EI/(m L^4) max(48 + 6/a, 2/a) for a single element with nodal rotary inertia J = a m L^3 (1e-8),
     checking the oracle used by the test above."""
     L, EI, m, a = 2.0, 3.0, 5.0, 0.05
