@@ -11,7 +11,7 @@ What it is
   xi = 0.3 % (Rayleigh on V-S-1 and T-S-1; the damped batches run at a ~5x smaller explicit step), 300 s
   per case, each speed started in the frequency-domain LCO's flutter-branch motion (``start = "lco"``),
   stress stiffening and large deformation; ``quick``: 24, 34, 44 m/s, 120 s, xi = 0 only (a smoke run;
-  60 s, the study command's ``--quick``, is too short on this bridge: see ``QUICK_DURATION``).
+  60 s, the study command's ``--quick``, is too short on this bridge: see taichi_flutter/study/paper.py).
 * :func:`load_or_run` -- the study in a directory: :func:`taichi_flutter.study.runner.run_study` (with
   ``reuse=True``: batches whose results files match are read back) only when ``summary.json`` is missing,
   was written with another configuration, or a results file does not match it; otherwise the summary and
@@ -46,47 +46,18 @@ sys.path.insert(0, str(ROOT))
 
 MODEL = ROOT / "models" / "paper_1650m" / "model.toml"
 RF = ROOT / "models" / "aero" / "truss_girder_synthetic_rf.toml"
-SPEEDS = np.arange(24.0, 44.5, 2.0)
-DAMPED_SPEEDS = np.arange(30.0, 44.5, 2.0)
-DAMPINGS = (0.0, 0.003)
-DURATION = 300.0
-QUICK_SPEEDS = np.array([24.0, 34.0, 44.0])
-#: 120 s, not the study command's 60: at f0 ~ 0.18 Hz a 60 s record holds 11 cycles, and the stable-stage
-#: window (its last 3) lies inside the 5 cycles the harmonic filters trim at each end (analyse_run raises)
-QUICK_DURATION = 120.0
+
+from taichi_flutter.study import paper as study_paper  # noqa: E402
+from taichi_flutter.study.config import config_differences  # noqa: E402,F401 (used by the scripts as ps.*)
+from taichi_flutter.study.figures import table7_case  # noqa: E402,F401
+
 DEFAULT_DIR = ROOT / "out" / "paper_study"
 QUICK_DIR = ROOT / "out" / "paper_study_quick"
 
 
 def paper_config(quick: bool = False):
-    """The paper's study (Table 7) on paper_1650m with the shipped truss RF; ``quick``: 3 speeds, 120 s, xi = 0."""
-    from taichi_flutter.study.config import StudyConfig
-
-    if quick:
-        return StudyConfig(str(MODEL), str(RF), QUICK_SPEEDS, dampings=(0.0,), duration=QUICK_DURATION,
-                           start="lco", quick=True, reuse=True)
-    return StudyConfig(str(MODEL), str(RF), SPEEDS, dampings=DAMPINGS, duration=DURATION, start="lco",
-                       damped_speeds=DAMPED_SPEEDS, reuse=True)
-
-
-def config_differences(stored: dict, config) -> list[str]:
-    """Keys whose stored value differs from ``config`` (``reuse`` is how a study ran, not what it ran)."""
-    want = config.to_json()
-    diff = []
-    for k in sorted(set(want) | set(stored)):
-        if k == "reuse":
-            continue
-        a, b = stored.get(k), want.get(k)
-        if isinstance(a, list) and isinstance(b, list) and len(a) == len(b) and all(
-                isinstance(v, (int, float)) for v in a + b):
-            same = np.allclose(a, b, rtol=0, atol=1e-9)
-        elif isinstance(a, (int, float)) and isinstance(b, (int, float)):
-            same = abs(a - b) <= 1e-9 * max(1.0, abs(b))
-        else:
-            same = a == b
-        if not same:
-            diff.append(f"{k}: stored {a!r}, wanted {b!r}")
-    return diff
+    """The paper's study (Table 7) on paper_1650m with the shipped truss RF (``taichi_flutter.study.paper``)."""
+    return study_paper.paper_config(MODEL, RF, quick)
 
 
 @dataclass
@@ -317,13 +288,6 @@ def finish(out: Path, name: str, st: PaperStudy, payload: dict, figures: list, t
     for f in figures:
         print(f"  {f}")
     return summary
-
-
-def table7_case(kind: str, damping: float) -> int | None:
-    """The paper's Table 7 case number of ("frequency" or a geometry, damping ratio)."""
-    from taichi_flutter.study.figures import TABLE7
-
-    return TABLE7.get((kind, round(float(damping), 6)))
 
 
 def pick_speed(st: PaperStudy, speed: float, damping: float = 0.0) -> float:

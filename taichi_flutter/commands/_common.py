@@ -1,28 +1,11 @@
-"""Helpers shared by CLI subcommands: JSON output, numeric ranges."""
+"""Helpers shared by CLI subcommands: JSON output (:mod:`taichi_flutter.io.json_output`), numeric ranges."""
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
-
-def _default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def write_json(path: str | Path | None, payload: dict) -> None:
-    """Write ``payload`` to ``path`` as JSON (NumPy arrays become lists). ``None`` writes nothing."""
-    if path is None:
-        return
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload, indent=2, default=_default) + "\n")
+from taichi_flutter.errors import UserError
+from taichi_flutter.io.json_output import write_json  # noqa: F401 (the commands' JSON output, re-exported)
 
 
 def parse_range(text: str, option: str) -> np.ndarray:
@@ -39,6 +22,4 @@ def parse_range(text: str, option: str) -> np.ndarray:
             raise ValueError
         return vals
     except ValueError:
-        from taichi_flutter.errors import UserError
-
         raise UserError(f"{option} {text!r}: use start:stop:step (step > 0, stop >= start) or a comma list") from None

@@ -28,7 +28,7 @@ def model_counts(model) -> dict:
 def run(args):
     import time
 
-    from taichi_flutter.model.suspension_bridge import build_from_file
+    from taichi_flutter.bridge.builder import build_from_file
     from taichi_flutter.model.toml_io import save_model
 
     t0 = time.perf_counter()

@@ -14,12 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter.commands._common import write_json
-
-
-def _user_error(msg):
-    from taichi_flutter.errors import UserError
-
-    return UserError(msg)
+from taichi_flutter.errors import UserError
 
 
 def register(sub):
@@ -75,7 +70,7 @@ def _deck_width(model, aero, given):
     B = getattr(aero, "B", None)
     if B:
         return float(B)
-    raise _user_error("deck width unknown: give --B")
+    raise UserError("deck width unknown: give --B")
 
 
 def run(args) -> int:
@@ -89,22 +84,22 @@ def run(args) -> int:
     model = load_model(args.model)
     aero = load_aero(args.fd or args.rf, args.extrapolate)
     if args.rf and not Path(args.rf).suffix.lower() == ".toml":
-        raise _user_error(f"--rf {args.rf}: expected an RF model file (.toml)")
+        raise UserError(f"--rf {args.rf}: expected an RF model file (.toml)")
     speeds = parse_range(args.speeds, "--speeds")
     if np.any(speeds <= 0) or np.any(np.diff(speeds) <= 0):
-        raise _user_error("--speeds: wind speeds must be positive and ascending")
+        raise UserError("--speeds: wind speeds must be positive and ascending")
     backend.init()
     B = _deck_width(model, aero, args.B)
     rmodes = None if args.rayleigh_modes is None else [m.strip() for m in args.rayleigh_modes.split(",")]
     if rmodes is not None and len(rmodes) != 2:
-        raise _user_error("--rayleigh-modes: give two modes, e.g. V-S-1,T-S-1 or 4,7")
+        raise UserError("--rayleigh-modes: give two modes, e.g. V-S-1,T-S-1 or 4,7")
     n_modes = max(args.modes, args.multimode or 0)
     try:
         prob = build_problem(model, B, rho=args.rho, n_modes=n_modes, damping=args.damping,
                              rayleigh_modes=rmodes, formulation=args.formulation)
         branches = [prob.resolve_mode(b.strip()) for b in args.branch.split(",")]
     except (SingularStiffnessError, ValueError) as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
     solver = MultiModeSolver(prob, aero, args.multimode) if args.multimode else FullModeSolver(prob, aero)
     amp_dep = solver.transfer.amplitude_dependent
     unit_deg = solver.transfer.amplitude_dof == "alpha"
@@ -114,7 +109,7 @@ def run(args) -> int:
     try:
         lin = linear_flutter(solver, speeds, branches, amplitude=lin_amp)
     except ValueError as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
     payload = {
         "model": model.name, "aero": args.fd or args.rf, "solver": solver.kind,
         "multimode_modes": args.multimode, "deck_width": B, "rho": args.rho, "formulation": args.formulation,
@@ -132,7 +127,7 @@ def run(args) -> int:
     nl = None
     if not args.linear:
         if not amp_dep:
-            raise _user_error(f"{args.fd or args.rf}: the nonlinear scan needs amplitude-dependent FDs "
+            raise UserError(f"{args.fd or args.rf}: the nonlinear scan needs amplitude-dependent FDs "
                               "(two levels or more); use --linear")
         if args.amplitudes:
             amps = parse_range(args.amplitudes, "--amplitudes")
@@ -143,7 +138,7 @@ def run(args) -> int:
             nl = nonlinear_scan(solver, speeds, amps, branches[0], scheme=args.scheme, shape_mode=args.shape,
                                 progress=not args.no_progress)
         except ValueError as exc:
-            raise _user_error(str(exc)) from None
+            raise UserError(str(exc)) from None
         payload["lco"] = nl.lco
         payload["nonlinear"] = nl.to_json()
         if nl.stats.get("clamped_high"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from taichi_flutter.commands._common import write_json
+from taichi_flutter.errors import UserError
 
 
 def register(sub):
@@ -21,7 +22,6 @@ def register(sub):
 
 def run(args):
     from taichi_flutter import backend
-    from taichi_flutter.errors import UserError
     from taichi_flutter.fem.modal import modal_analysis
     from taichi_flutter.fem.static import SingularStiffnessError
     from taichi_flutter.fem.system import StructuralSystem

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from taichi_flutter.errors import UserError
+
 #: simulated time per case of --quick (s): the harmonic components need 5 trimmed cycles at each end plus
 #: the stable window (paper_1650m: 0.18 Hz, 100 s = 18 cycles)
 QUICK_DURATION = 100.0
@@ -61,7 +63,6 @@ def register(sub):
 
 
 def run(args) -> int:
-    from taichi_flutter.errors import UserError
     from taichi_flutter.commands._common import parse_range
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study

@@ -120,3 +120,24 @@ class StudyConfig:
                 "amplitudes_deg": self.amplitudes_deg.tolist(),
                 "deck_rate_hz": self.deck_rate, "mid_rate_hz": self.mid_rate, "rho": self.rho,
                 "work_speed": self.work_speed, "quick": self.quick, "reuse": self.reuse}
+
+
+def config_differences(stored: dict, config: StudyConfig) -> list[str]:
+    """Keys whose stored value (a ``to_json()`` dictionary) differs from ``config``; ``reuse`` is how a
+    study ran, not what it ran, and is not compared."""
+    want = config.to_json()
+    diff = []
+    for k in sorted(set(want) | set(stored)):
+        if k == "reuse":
+            continue
+        a, b = stored.get(k), want.get(k)
+        if isinstance(a, list) and isinstance(b, list) and len(a) == len(b) and all(
+                isinstance(v, (int, float)) for v in a + b):
+            same = np.allclose(a, b, rtol=0, atol=1e-9)
+        elif isinstance(a, (int, float)) and isinstance(b, (int, float)):
+            same = abs(a - b) <= 1e-9 * max(1.0, abs(b))
+        else:
+            same = a == b
+        if not same:
+            diff.append(f"{k}: stored {a!r}, wanted {b!r}")
+    return diff

@@ -32,8 +32,13 @@ TABLE7 = {("frequency", 0.0): 1, ("frequency", 0.003): 2, ("stress-stiffening", 
           ("large-deformation", 0.0): 4, ("stress-stiffening", 0.003): 5, ("large-deformation", 0.003): 6}
 
 
+def table7_case(kind: str, damping: float) -> int | None:
+    """The paper's Table 7 case number of ("frequency" or a geometry, damping ratio), None if none."""
+    return TABLE7.get((kind, round(float(damping), 6)))
+
+
 def _case_label(kind: str, xi: float) -> str:
-    n = TABLE7.get((kind, round(float(xi), 6)))
+    n = table7_case(kind, xi)
     return (f"case {n}: " if n else "") + (f"{kind}, " if kind != "frequency" else "frequency domain, ") \
         + f"xi = {100 * xi:g} %"
 

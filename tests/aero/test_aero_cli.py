@@ -1,14 +1,13 @@
 """CLI commands section-flutter, section-lco, fit-rf (docs/aero-cli.md)."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from taichi_flutter.cli import main
+from tests.helpers.paths import AERO as MODELS
 
-MODELS = Path(__file__).resolve().parents[2] / "models" / "aero"
 # Hodges & Pierce section in SI: b = 1 m, rho = 1.225, mu = 20, r^2 = 6/25, f_a = 1 Hz, sigma = 0.4:
 # U_cr = 2.1839 b w_a = 13.722 m/s, f = 0.6490 f_a (docs/references.md, exact Theodorsen)
 M = 20 * np.pi * 1.225

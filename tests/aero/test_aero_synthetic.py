@@ -1,7 +1,5 @@
 """Shipped aerodynamic data (models/aero): generated as documented, with the trends asked for."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -9,8 +7,7 @@ from taichi_flutter.aero.fd import read_fd_csv
 from taichi_flutter.aero.rational_function import load_rf_toml
 from taichi_flutter.aero.synthetic import TRUSS_SECTION, main
 from taichi_flutter.frequency.section import Section, flutter_analysis, lco_frequency_domain
-
-MODELS = Path(__file__).resolve().parents[2] / "models" / "aero"
+from tests.helpers.paths import AERO as MODELS, PAPER_MODEL
 
 
 @pytest.mark.parametrize("kind,name", [("truss", "truss_girder_synthetic.csv"),
@@ -97,7 +94,6 @@ def test_both_lag_layouts_recover_the_construction_lags(layout):
         assert max(e["rms_rel"] for e in lv.fd_errors.values()) < 1e-6
 
 # --- the requirement on the shipped bridge (issue 5: paper_1650m, T-S-1 branch) ---------------------------
-PAPER = MODELS.parents[0] / "paper_1650m" / "model.toml"
 
 
 class Construction:
@@ -129,15 +125,12 @@ class Construction:
 
 @pytest.fixture(scope="module")
 def bridge():
-    if not PAPER.is_file():
-        pytest.skip("models/paper_1650m/model.toml not built")
     from taichi_flutter.frequency.fullmode import build_problem
     from taichi_flutter.model import load_model
 
-    model = load_model(PAPER)
+    model = load_model(PAPER_MODEL)
     probs = {xi: build_problem(model, B=32.0, n_modes=30, damping=xi) for xi in (0.0, 0.003)}
-    if "T-S-1" not in probs[0.0].labels:
-        pytest.skip("mode labels unavailable")
+    assert "T-S-1" in probs[0.0].labels, probs[0.0].labels
     return probs, probs[0.0].resolve_mode("T-S-1")
 
 

@@ -4,7 +4,7 @@ import json
 
 from taichi_flutter.cli import main
 
-from bridge_paths import SMALL_MODEL, SMALL_PARAMS
+from tests.helpers.paths import SMALL_MODEL, SMALL_PARAMS
 
 
 def test_build_cli(tmp_path, capsys):

@@ -6,9 +6,9 @@ import tomllib
 import pytest
 
 from taichi_flutter.model import ModelError
-from taichi_flutter.model.suspension_bridge import bridge_params_from_dict, load_bridge_params
+from taichi_flutter.bridge.params import bridge_params_from_dict, load_bridge_params
 
-from bridge_paths import SMALL_PARAMS
+from tests.helpers.paths import SMALL_PARAMS
 
 BASE = tomllib.loads(SMALL_PARAMS.read_text())
 

@@ -7,9 +7,9 @@ from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.static import solve_static
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model import load_model
-from taichi_flutter.model.form_finding import continuous_beam_reactions, simple_beam_moment
+from taichi_flutter.bridge.form_finding import continuous_beam_reactions, simple_beam_moment
 
-from bridge_paths import SMALL_MODEL
+from tests.helpers.paths import SMALL_MODEL
 
 
 def test_form_finding_targets(small_built):
@@ -78,9 +78,10 @@ def test_continuous_girder_layout_builds():
     """girder = 'continuous' (hangers in the side spans, bearings at the towers and the girder ends)."""
     import tomllib
 
-    from taichi_flutter.model.suspension_bridge import bridge_params_from_dict, build_bridge
+    from taichi_flutter.bridge.builder import build_bridge
+    from taichi_flutter.bridge.params import bridge_params_from_dict
 
-    from bridge_paths import SMALL_PARAMS
+    from tests.helpers.paths import SMALL_PARAMS
 
     d = tomllib.loads(SMALL_PARAMS.read_text())
     d["spans"]["girder"] = "continuous"

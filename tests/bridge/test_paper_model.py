@@ -8,7 +8,7 @@ from taichi_flutter.fem.modal import modal_analysis
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model import load_model
 
-from bridge_paths import PAPER_MODEL, PAPER_PARAMS
+from tests.helpers.paths import PAPER_MODEL, PAPER_PARAMS
 
 # Li et al., Sect. 5.1: f(T-S-1)/f(V-S-1) = 1.548, f(T-A-1)/f(V-A-1) = 2.384, T-A-1 above T-S-1
 TS_VS, TA_VA = 1.548, 2.384
@@ -40,8 +40,9 @@ def test_shipped_paper_model_table1():
     _check(model)
 
 
+@pytest.mark.slow  # builds and form-finds the 1,369-node model, then its 30 modes (~1 min)
 def test_paper_model_builds_and_reports_table1():
-    from taichi_flutter.model.suspension_bridge import build_from_file
+    from taichi_flutter.bridge.builder import build_from_file
 
     model, rep = build_from_file(PAPER_PARAMS)
     assert rep["girder_elevation_error_max"] < 0.01
@@ -50,6 +51,3 @@ def test_paper_model_builds_and_reports_table1():
     res, labels, f = _check(model)
     shipped = load_model(PAPER_MODEL)
     np.testing.assert_allclose(shipped.trusses.unstressed_length, model.trusses.unstressed_length, rtol=1e-9)
-    print({lab: round(float(v), 4) for lab, v in f.items() if not lab.startswith("C")})
-    print("T-S-1/V-S-1", f["T-S-1"] / f["V-S-1"], "T-A-1/V-A-1", f["T-A-1"] / f["V-A-1"],
-          "V-S-1 mode", labels.index("V-S-1") + 1, "T-S-1 mode", labels.index("T-S-1") + 1)

@@ -7,7 +7,6 @@ kernels compile once (offline cache)."""
 
 import json
 import shutil
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -16,12 +15,10 @@ import pytest
 from taichi_flutter.cli import main
 from taichi_flutter.time import results as results_module
 from taichi_flutter.time.results import file_sha256, read_checkpoint, read_results
+from tests.helpers.paths import SMALL_MODEL as MODEL, SYNTHETIC_RF as RF
 
-ROOT = Path(__file__).resolve().parents[2]
-MODEL = ROOT / "models/small_suspension/model.toml"
 MID = 6  # deck node at x = 0 (mid-span)
 
-pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
 
 
 def base(out, duration="0.6", *extra):
@@ -162,10 +159,6 @@ def _same(ra, rb):
     assert np.all(np.abs(x.data - y.data).max(axis=(0, 1)) <= 1e-12 * scale)
 
 
-RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
-
-
-@pytest.mark.skipif(not RF.exists(), reason="no shipped RF model")
 @pytest.mark.slow  # compiles its own large-deformation + self-excited-forces kernel (2-10 min cold); the plug-in
 # state round trip is in the default suite (tests/time/test_self_excited.py), resume without wind too
 def test_wind_cases_and_resume_with_lag_states(tmp_path, monkeypatch, same_modes):

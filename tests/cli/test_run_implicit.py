@@ -19,7 +19,6 @@ Cost: ~22 s with a warm offline cache, ~31 s when only test_run_cli.py's explici
 """
 
 import json
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -27,14 +26,11 @@ import pytest
 
 from taichi_flutter.cli import main
 from taichi_flutter.time.results import read_results
+from tests.helpers.paths import SMALL_MODEL as MODEL, SYNTHETIC_RF as RF
 
-ROOT = Path(__file__).resolve().parents[2]
-MODEL = ROOT / "models/small_suspension/model.toml"
-RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
 MID = 6  # deck node at mid-span
 PERIODS, PER = 3, 50  # Newmark at h = T/50 over 3 periods of V-S-1
 
-pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
 
 
 def cli(out, geometry, duration, *extra, record_every="10", amplitudes="0.2:0.4:0.2m"):
@@ -245,7 +241,6 @@ def test_unknown_integrator_is_an_argparse_error(capsys):
     assert exc.value.code == 2 and "--integrator" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not RF.exists(), reason="no shipped RF model")
 def test_wind_cases_through_the_cli_equal_the_solver_and_hook(tmp_path, one_modal_analysis):
     """--rf/--speeds with Newmark (stress stiffening, 1 s): one ImplicitSelfExcited per case, the plug-in
     report in the file (per-case speeds, tracked amplitudes); mid-span uz and rx of each case equal the same

@@ -5,19 +5,14 @@ exits 2 naming the option."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from taichi_flutter.cli import main
-
-ROOT = Path(__file__).resolve().parents[2]
-MODEL = ROOT / "models/small_suspension/model.toml"
-RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
+from tests.helpers.paths import SMALL_MODEL as MODEL, SYNTHETIC_RF as RF
 
 
-@pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
 def test_quick_study_writes_every_file(tmp_path):
     from taichi_flutter.time.results import read_results
 

@@ -6,29 +6,14 @@ import pytest
 from taichi_flutter.fem.static import SingularStiffnessError, solve_static
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.model_builder import ModelBuilder
+from tests.helpers.models import unit_cantilever
 
-L, EI = 1.0, 1.0
-
-
-def cantilever(n=20, moment=0.0, force=0.0, slenderness_area=1e5):
-    """Cantilever along +x, clamped at x = 0. ``moment`` about -y (bends toward +z), ``force`` along z.
-    A = 1e5 I: axial strain P/EA ~ 1e-4, i.e. practically inextensible as the references assume."""
-    b = ModelBuilder("cantilever")
-    E = 1.0e4
-    inertia = EI / E
-    b.material("m", E=E, G=E / 2.6, density=1.0)
-    b.section("s", A=slenderness_area * inertia, Iy=inertia, Iz=inertia, J=2 * inertia, material="m")
-    ids = [b.node(L * i / n, 0.0, 0.0) for i in range(n + 1)]
-    for i in range(n):
-        b.beam(ids[i], ids[i + 1], "s")
-    b.fix(ids[0])
-    b.load_case("tip", nodal=[{"node": ids[-1], "moment": [0.0, -moment, 0.0], "force": [0.0, 0.0, force]}])
-    return b.build()
+L, EI = 1.0, 1.0  # those of unit_cantilever
 
 
 @pytest.fixture(scope="module")
 def rollup_system():
-    return {t: StructuralSystem(cantilever(moment=t * EI / L)) for t in (np.pi / 2, np.pi, 2 * np.pi)}
+    return {t: StructuralSystem(unit_cantilever(tip_moment=t * EI / L)) for t in (np.pi / 2, np.pi, 2 * np.pi)}
 
 
 @pytest.mark.parametrize("theta", [np.pi / 2, np.pi, 2 * np.pi])
@@ -64,7 +49,7 @@ MATTIASSON = {  # alpha = P L^2 / EI: tip rotation, w/L, u/L (Mattiasson 1981, e
 def test_mattiasson_tip_load(alpha):
     """Dead vertical tip load, 20 elements: w/L and u/L within 0.5 % (relative)."""
     rot, w, u = MATTIASSON[alpha]
-    res = solve_static(StructuralSystem(cantilever(force=-alpha * EI / L**2)), "tip", n_steps=10)
+    res = solve_static(StructuralSystem(unit_cantilever(tip_force=-alpha * EI / L**2)), "tip", n_steps=10)
     tip = res.displacements[-1]
     assert -tip[2] / L == pytest.approx(w, rel=5e-3)
     assert -tip[0] / L == pytest.approx(u, rel=5e-3)
@@ -75,7 +60,7 @@ def test_small_load_linear_and_nonlinear_agree_with_beam_theory():
     """Small tip load: w = P L^3 / (3 EI) for all three geometries (1e-6 relative; 1e-3 with large
     deformation, which includes the tiny nonlinearity of the 1e-4 load)."""
     P = 1e-4
-    system = StructuralSystem(cantilever(force=P))
+    system = StructuralSystem(unit_cantilever(tip_force=P))
     for geometry in ("linear", "stress-stiffening", "large-deformation"):
         res = solve_static(system, "tip", geometry=geometry, n_steps=1)
         tol = 1e-3 if geometry == "large-deformation" else 1e-6

@@ -1,16 +1,15 @@
 """``taichi-flutter flutter``: JSON keys and plots on a small deck (numbers checked in test_fullmode.py)."""
 
 import json
-import pathlib
 
 import numpy as np
 import pytest
 
-from decks import B, TRUSS_DECK, uniform_deck
 from taichi_flutter.cli import main
 from taichi_flutter.model import save_model
+from tests.helpers.decks import B, TRUSS_DECK, uniform_deck
+from tests.helpers.paths import SYNTHETIC_FD, SYNTHETIC_RF
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +21,7 @@ def deck_file(tmp_path_factory):
 
 def test_nonlinear_cli_json_and_plots(deck_file, tmp_path):
     out = tmp_path / "out.json"
-    rc = main(["flutter", str(deck_file), "--fd", str(ROOT / "models/aero/truss_girder_synthetic.csv"),
+    rc = main(["flutter", str(deck_file), "--fd", str(SYNTHETIC_FD),
                "--branch", "2", "--speeds", "28:36:4", "--amplitudes", "1:9:2", "--damping", "0.003",
                "--B", str(B), "--json", str(out), "--plot", str(tmp_path / "plots"), "--no-progress"])
     assert rc == 0
@@ -43,7 +42,7 @@ def test_nonlinear_cli_json_and_plots(deck_file, tmp_path):
 
 def test_linear_cli_with_rf_and_errors(deck_file, tmp_path, capsys):
     out = tmp_path / "lin.json"
-    rc = main(["flutter", str(deck_file), "--rf", str(ROOT / "models/aero/truss_girder_synthetic_rf.toml"),
+    rc = main(["flutter", str(deck_file), "--rf", str(SYNTHETIC_RF),
                "--branch", "2", "--speeds", "24:40:4", "--linear", "--B", str(B), "--json", str(out)])
     assert rc == 0
     d = json.loads(out.read_text())

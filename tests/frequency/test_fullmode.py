@@ -13,7 +13,6 @@ full mode = two-mode = section, to round-off and iteration tolerances.
 import numpy as np
 import pytest
 
-from decks import B, I_DECK, M_DECK, TRUSS_DECK, uniform_deck
 from taichi_flutter.aero.fd import FDTable, read_fd_csv
 from taichi_flutter.aero.theodorsen import FlatPlate, flat_plate_fds
 from taichi_flutter.frequency.aero_matrices import NodeTransfer
@@ -21,8 +20,9 @@ from taichi_flutter.frequency.fullmode import (FullModeSolver, build_problem, de
                                                nonlinear_scan)
 from taichi_flutter.frequency.multimode import MultiModeSolver
 from taichi_flutter.frequency.section import Section, flutter_analysis, lco_frequency_domain
+from tests.helpers.decks import B, I_DECK, M_DECK, TRUSS_DECK, uniform_deck
+from tests.helpers.paths import PAPER_MODEL, SYNTHETIC_FD
 
-SYNTHETIC = "models/aero/truss_girder_synthetic.csv"
 TIGHT = {"tol_omega": 1e-11, "tol_shape": 1e-8}  # iteration tolerances for the exact identities
 
 
@@ -60,10 +60,7 @@ def truss_section(prob, iv, it):
 
 @pytest.fixture(scope="module")
 def synthetic():
-    import pathlib
-
-    root = pathlib.Path(__file__).resolve().parents[2]
-    return read_fd_csv(root / SYNTHETIC)
+    return read_fd_csv(SYNTHETIC_FD)
 
 
 # --- (a), (b): linear flutter ------------------------------------------------------------------------
@@ -124,21 +121,15 @@ def test_multimode_converges_to_full_mode():
 
 
 def test_multimode_converges_on_paper_model():
-    """paper_1650m (if built): multimode of the 20 lowest modes within 1 % of full mode (measured
+    """paper_1650m: multimode of the 20 lowest modes within 1 % of full mode (measured
     0.11 %; 0.013 % at 40 modes), synthetic truss FDs at 1 deg."""
-    import pathlib
-
-    root = pathlib.Path(__file__).resolve().parents[2]
-    path = root / "models" / "paper_1650m" / "model.toml"
-    if not path.is_file():
-        pytest.skip("models/paper_1650m/model.toml not built")
+    path = PAPER_MODEL
     from taichi_flutter.model import load_model
 
     model = load_model(path)
     prob = build_problem(model, B=32.0, n_modes=40)
-    if "T-S-1" not in prob.labels:
-        pytest.skip("mode labels unavailable")
-    aero = read_fd_csv(root / SYNTHETIC)
+    assert "T-S-1" in prob.labels, prob.labels
+    aero = read_fd_csv(SYNTHETIC_FD)
     j = prob.resolve_mode("T-S-1")
     speeds = np.arange(22.0, 31.0, 2.0)  # brackets the 27.0 m/s of the synthetic set's 1 deg level
     full = linear_flutter(FullModeSolver(prob, aero), speeds, [j]).critical_speed
@@ -149,24 +140,18 @@ def test_multimode_converges_on_paper_model():
 
 
 def test_tracking_through_cable_modes_on_paper_model():
-    """paper_1650m (if built): T-S-1 (0.190 Hz) sits in a cluster of cable and lateral modes (0.180-0.197
+    """paper_1650m: T-S-1 (0.190 Hz) sits in a cluster of cable and lateral modes (0.180-0.197
     Hz) that it crosses as the wind lowers its frequency. Regressions of three failures seen there:
     the start at 20 m/s must find the same branch as at 24 m/s (same critical speed, 1e-6), and the
     nonlinear scan at 34-38 m/s (where the branch crosses the 0.1798 Hz cable mode C-L-S-3 at 1-6 deg)
     must not land on the undamped cable mode (|xi| > 1e-5, and the damping still falling with speed at
     every amplitude)."""
-    import pathlib
-
-    root = pathlib.Path(__file__).resolve().parents[2]
-    path = root / "models" / "paper_1650m" / "model.toml"
-    if not path.is_file():
-        pytest.skip("models/paper_1650m/model.toml not built")
+    path = PAPER_MODEL
     from taichi_flutter.model import load_model
 
     prob = build_problem(load_model(path), B=32.0, n_modes=30)
-    if "T-S-1" not in prob.labels:
-        pytest.skip("mode labels unavailable")
-    aero = read_fd_csv(root / SYNTHETIC)
+    assert "T-S-1" in prob.labels, prob.labels
+    aero = read_fd_csv(SYNTHETIC_FD)
     j = prob.resolve_mode("T-S-1")
     s = FullModeSolver(prob, aero)
     a = linear_flutter(s, np.arange(20.0, 33.0, 4.0), [j]).critical_speed

@@ -4,6 +4,8 @@ Oracles: Euler-Bernoulli cantilever (beta_1 L = 1.8751040687), uniform-shaft tor
 Mattiasson's elastica (all from docs/references.md or textbooks, as stated per test).
 """
 
+import time
+
 import numpy as np
 import pytest
 
@@ -286,6 +288,9 @@ def test_build_is_deterministic_and_quiet(capfd):
     f2 = tos.eigen_frequencies(model, 4)
     assert np.array_equal(f1, f2)
     out, err = capfd.readouterr()
-    assert out == "" and "OpenSees" not in out
-    _, seconds = tos.timed(tos.eigen_frequencies, model, 4, repeat=2)
-    assert seconds > 0
+    assert out == "" and err == ""  # OpenSees' messages go to its log file (quiet=True), not to the terminal
+    f3, _ = tos.timed(tos.eigen_frequencies, model, 4, repeat=2)
+    assert np.array_equal(f3, f1)  # the result of the last run
+    t0 = time.perf_counter()
+    _, best = tos.timed(time.sleep, 0.02, repeat=3)
+    assert 0.02 <= best <= (time.perf_counter() - t0) / 3  # the best of 3 runs, each >= 0.02 s

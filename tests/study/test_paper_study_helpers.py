@@ -1,25 +1,25 @@
-"""experiments/paper_study.py helpers and the study figures on synthetic data (fast: no solver, no model)."""
+"""The paper's study settings (study.paper, study.config; used by experiments/paper_study.py) and the
+study figures on synthetic data (fast: no solver, no model)."""
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "experiments"))
-
-import paper_study as ps  # noqa: E402
+from taichi_flutter.study.config import config_differences
+from taichi_flutter.study.figures import table7_case
+from taichi_flutter.study.paper import paper_config
+from tests.helpers.paths import PAPER_MODEL, SYNTHETIC_RF
 
 
 def test_config_differences_names_what_differs():
-    cfg = ps.paper_config()
+    cfg = paper_config(PAPER_MODEL, SYNTHETIC_RF)
     stored = cfg.to_json()
-    assert ps.config_differences(dict(stored, reuse=False), cfg) == []
-    diff = ps.config_differences(dict(stored, duration_s=130.0, speeds=[40.0]), cfg)
+    assert config_differences(dict(stored, reuse=False), cfg) == []
+    diff = config_differences(dict(stored, duration_s=130.0, speeds=[40.0]), cfg)
     assert [d.split(":")[0] for d in diff] == ["duration_s", "speeds"]
-    quick = ps.paper_config(quick=True)
-    assert quick.dampings == (0.0,) and len(quick.speeds) == 3 and ps.config_differences(stored, quick)
+    quick = paper_config(PAPER_MODEL, SYNTHETIC_RF, quick=True)
+    assert quick.dampings == (0.0,) and len(quick.speeds) == 3 and config_differences(stored, quick)
 
 
 def test_study_figures_keep_the_study_commands_calls(tmp_path):
@@ -45,7 +45,7 @@ def test_study_figures_keep_the_study_commands_calls(tmp_path):
                    written, panels=("alpha_amp", "h_amp", "h_mean"), name="three.png")
     assert [Path(p).name for p in written] == ["lco_amplitude.png", "span_amplitude_and_mean.png", "three.png"]
     assert all(Path(p).stat().st_size > 1000 for p in written)
-    assert fg.TABLE7[("large-deformation", 0.003)] == 6 and ps.table7_case("frequency", 0.003) == 2
+    assert fg.TABLE7[("large-deformation", 0.003)] == 6 and table7_case("frequency", 0.003) == 2
 
 
 @dataclass

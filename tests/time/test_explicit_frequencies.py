@@ -6,17 +6,12 @@ rate of zero crossings of the recorded modal DOF over >= 8 cycles (linear interp
 samples). Large deformation at small amplitude reproduces the linearised modes; the residual
 difference is the central-difference period elongation (omega dt)^2/24 and the crossing estimate."""
 
-from pathlib import Path
-
 import numpy as np
-import pytest
 
-from taichi_flutter.conventions import DOF_INDEX
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.model_builder import ModelBuilder
 from taichi_flutter.time.explicit import ExplicitSolver, ExplicitState, Recorder
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers.paths import SMALL_MODEL
 
 
 def crossing_frequency(t, x):
@@ -65,12 +60,11 @@ def test_beam_frequencies_match_modal():
     np.testing.assert_allclose(got, ref, rtol=5e-3)
 
 
-@pytest.mark.skipif(not (ROOT / "models/small_suspension/model.toml").exists(), reason="no small_suspension model")
 def test_small_suspension_frequencies_match_modal():
     """models/small_suspension (four cables, hangers, rigid-link arms, towers) about its saved dead-load
     equilibrium: modes 1-4, 0.5 %."""
     from taichi_flutter.model.toml_io import load_model
 
-    model = load_model(ROOT / "models/small_suspension/model.toml")
+    model = load_model(SMALL_MODEL)
     got, ref, _ = modal_histories(model, [0, 1, 2, 3], load_case="dead", cycles=8)
     np.testing.assert_allclose(got, ref, rtol=5e-3)

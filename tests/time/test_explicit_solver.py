@@ -2,12 +2,10 @@
 references and tolerances (each test's docstring). Small models, a few seconds each (compile included)."""
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from taichi_flutter.conventions import GRAVITY
 from taichi_flutter.fem.modal import modal_analysis
 from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.static import solve_static
@@ -16,24 +14,8 @@ from taichi_flutter.model.model_builder import ModelBuilder
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 from taichi_flutter.time.explicit_plugins import ConstantNodalForce
 from taichi_flutter.time.explicit_stability import SAFETY, power_iteration_omega_max
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def cantilever(n=20, force=0.0):
-    """Cantilever along +x (L = 1, EI = 1, A = 1e5 I: practically inextensible), dead tip load along z."""
-    b = ModelBuilder("cantilever")
-    E = 1.0e4
-    inertia = 1.0 / E
-    b.material("m", E=E, G=E / 2.6, density=1.0)
-    b.section("s", A=1e5 * inertia, Iy=inertia, Iz=inertia, J=2 * inertia, material="m")
-    ids = [b.node(i / n, 0.0, 0.0) for i in range(n + 1)]
-    for i in range(n):
-        b.beam(ids[i], ids[i + 1], "s")
-    b.fix(ids[0])
-    b.load_case("tip", nodal=[{"node": ids[-1], "force": [0.0, 0.0, force]}])
-    return b.build()
-
+from tests.helpers.models import unit_cantilever
+from tests.helpers.paths import SMALL_MODEL
 
 def cable_beam():
     """A prestressed cable-beam: a 60 m steel girder (6 elements) on two pinned ends, hung from a sagging
@@ -78,7 +60,7 @@ def test_mattiasson_dynamic_relaxation():
     """Large-deformation dynamic relaxation (mass-proportional damping near critical for mode 1) under
     the dead tip load alpha = P L^2/EI = 5 reaches Mattiasson's (1981) tip w/L = 0.71379, u/L = 0.38763
     (docs/references.md) within 0.5 % (20 elements, as the static test)."""
-    model = cantilever(20, force=-5.0)
+    model = unit_cantilever(20, tip_force=-5.0)
     system = StructuralSystem(model)
     w1 = modal_analysis(system, 1).omega[0]
     solver = ExplicitSolver(system, 1, "large-deformation", load_case="tip", rayleigh=(2.0 * w1, 0.0))
@@ -103,13 +85,12 @@ def test_saved_equilibrium_does_not_drift(cable_model):
         assert drift < 1e-6, (geometry, drift)
 
 
-@pytest.mark.skipif(not (ROOT / "models/small_suspension/model.toml").exists(), reason="no small_suspension model")
 def test_small_suspension_does_not_drift():
     """models/small_suspension at its saved equilibrium: deck drift < 1e-6 m over 1e4 steps (large
     deformation)."""
     from taichi_flutter.model.toml_io import load_model
 
-    model = load_model(ROOT / "models/small_suspension/model.toml")
+    model = load_model(SMALL_MODEL)
     solver = ExplicitSolver(model, 1, "large-deformation", load_case="dead",
                             recorders=[Recorder(model.groups["deck"], ("uy", "uz"), every=500)])
     res = solver.run(10_000, "auto")
@@ -230,7 +211,7 @@ def test_rayleigh_free_decay_log_decrement():
     """Free decay of the first mode of a cantilever with Rayleigh damping xi = 2 % at modes 1 and 3:
     logarithmic decrement over 8 cycles delta = 2 pi xi / sqrt(1 - xi^2) within 5 % (linear geometry:
     the damping ratio is amplitude-independent)."""
-    model = cantilever(10)
+    model = unit_cantilever(10)
     system = StructuralSystem(model)
     modes = modal_analysis(system, 4, geometry="linear")
     w = modes.omega
@@ -251,7 +232,7 @@ def test_linear_energy_is_conserved():
     """Undamped linear run over 1e5 steps: the leapfrog energy E = 1/2 v(n-1/2) M v(n+1/2) + 1/2 q K q
     (conserved exactly by central differences for a linear system) stays within 0.1 % of its initial
     value (measured ~1e-12); a frame perturbed in modes 1 and 3 (displacement) plus an initial velocity."""
-    model = cantilever(8)
+    model = unit_cantilever(8)
     system = StructuralSystem(model)
     modes = modal_analysis(system, 4, geometry="linear")
     solver = ExplicitSolver(system, 1, "linear")

@@ -27,6 +27,7 @@ from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.model_builder import ModelBuilder
 from taichi_flutter.time.algorithmic_damping import characteristic_roots, principal_root as principal
 from taichi_flutter.time.implicit import (ImplicitSolver, Recorder, generalized_alpha, hht, newmark)
+from tests.helpers.models import unit_cantilever
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -42,22 +43,6 @@ def sdof(m=2.0, k=50.0):
     b.fix(n, ["uy", "uz"])
     b.truss(g, n, A=1.0, E=k)
     b.mass(n, mass=m)
-    return b.build()
-
-
-def cantilever(n=10, L=1.0, EI=1.0, m=1.0, E=1.0e4, tip_force=0.0, area_ratio=1.0e5):
-    """Cantilever along +x clamped at x = 0; A = area_ratio * I (practically inextensible)."""
-    b = ModelBuilder("cantilever")
-    inertia = EI / E
-    A = area_ratio * inertia
-    b.material("m", E=E, G=E / 2.6, density=0.0)
-    b.section("s", A=A, Iy=inertia, Iz=inertia, J=2 * inertia, material="m", mass_per_length=m,
-              polar_mass_per_length=1e-3 * m)
-    ids = [b.node(L * i / n, 0.0, 0.0) for i in range(n + 1)]
-    for i in range(n):
-        b.beam(ids[i], ids[i + 1], "s")
-    b.fix(ids[0])
-    b.load_case("tip", nodal=[{"node": ids[-1], "force": [0.0, 0.0, tip_force]}])
     return b.build()
 
 
@@ -162,7 +147,7 @@ def test_rayleigh_damping_decay_sdof():
 # ------------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def beam():
-    system = StructuralSystem(cantilever(n=12))
+    system = StructuralSystem(unit_cantilever(12, mass_per_length=1.0))
     modes = modal_analysis(system, 4, geometry="linear")
     return system, modes
 
@@ -450,7 +435,7 @@ def test_mattiasson_by_dynamic_relaxation():
     damped out (mass-proportional Rayleigh damping critical for the unloaded first mode, generalised-alpha
     rho_inf = 0.5 to kill the unresolved axial modes; average acceleration is energy-unstable here and
     diverges after ~100 steps): w/L = 0.71379, u/L = 0.38763 within 0.5 % (20 elements)."""
-    model = cantilever(n=20, tip_force=-5.0)
+    model = unit_cantilever(20, tip_force=-5.0, mass_per_length=1.0)
     system = StructuralSystem(model)
     w1 = 3.516  # first bending frequency of the unloaded beam, EI = m = L = 1
     solver = ImplicitSolver(system, 0.1, generalized_alpha(0.5), dead_load="tip", rayleigh=(2.0 * w1, 0.0))

@@ -3,35 +3,20 @@ run one after the other in this process (bitwise), report progress, and name a f
 
 from __future__ import annotations
 
-import importlib.util
 import io
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from taichi_flutter.time.implicit_pool import CaseError, report, run_cases
-
-ROOT = Path(__file__).resolve().parents[2]
-RF_FILE = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
-
-
-def _cantilever(n=8):
-    from taichi_flutter.model.model_builder import ModelBuilder
-
-    b = ModelBuilder("pool-cantilever")
-    b.material("m", E=1.0e4, G=1.0e4 / 2.6, density=0.0)
-    b.section("s", A=10.0, Iy=1e-4, Iz=1e-4, J=2e-4, material="m", mass_per_length=1.0, polar_mass_per_length=1e-3)
-    ids = [b.node(i / n, 0.0, 0.0) for i in range(n + 1)]
-    for i in range(n):
-        b.beam(ids[i], ids[i + 1], "s")
-    b.fix(ids[0])
-    return b.build(), ids[-1]
+from tests.helpers import decks
+from tests.helpers.models import unit_cantilever
+from tests.helpers.paths import SYNTHETIC_RF as RF_FILE
 
 
 def make_case(i: int) -> dict:
     """Cases 0, 1: a cantilever swinging (large deformation, tip speed 1 and 2 m/s, Newmark and HHT);
-    case 2: the uniform deck of tests/frequency/decks.py with the RF self-excited-force hook (Taichi
+    case 2: the uniform deck of tests/helpers/decks.py with the RF self-excited-force hook (Taichi
     kernels in the worker) at 30 m/s, linear geometry. Every case reports its progress."""
     from taichi_flutter import backend
 
@@ -46,19 +31,16 @@ def make_case(i: int) -> dict:
         done[0] += 1
         report(done[0] / n_steps)
     if i < 2:
-        model, tip = _cantilever()
+        model = unit_cantilever(8, mass_per_length=1.0, name="pool-cantilever")
         system = StructuralSystem(model)
         v0 = np.zeros((model.n_nodes, 6))
         v0[:, 2] = (1.0 + i) * model.coords[:, 0]
         solver = ImplicitSolver(system, 0.01, newmark() if i == 0 else hht(0.1), geometry="large-deformation")
-        res = solver.run(solver.initial(velocity=v0), n_steps, Recorder([model.node_index(tip)]), callback=cb)
+        res = solver.run(solver.initial(velocity=v0), n_steps, Recorder([model.n_nodes - 1]), callback=cb)
     else:
         from taichi_flutter.aero.rational_function import load_rf_toml
         from taichi_flutter.time.self_excited_implicit import ImplicitSelfExcited
 
-        spec = importlib.util.spec_from_file_location("decks", ROOT / "tests/frequency/decks.py")
-        decks = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(decks)
         deck = decks.uniform_deck(n_el=10, rotary_inertia=1.0e6)
         system = StructuralSystem(deck)
         hook = ImplicitSelfExcited(deck, load_rf_toml(RF_FILE), 30.0, initial_amplitude=np.deg2rad(2.0))

@@ -11,9 +11,6 @@ by ``Omega / (2 atan(Omega / 2)) - 1`` (Omega = omega dt) and has no amplitude e
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -21,20 +18,14 @@ from taichi_flutter.analysis.amplitude import lco_extrapolation, upcrossing_cycl
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
+from tests.helpers import decks
+from tests.helpers.paths import SMALL_MODEL as SMALL, SYNTHETIC_RF as RF_FILE
 
-ROOT = Path(__file__).resolve().parents[2]
-SMALL = ROOT / "models/small_suspension/model.toml"
-RF_FILE = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
-
-_spec = importlib.util.spec_from_file_location("decks", ROOT / "tests/frequency/decks.py")
-decks = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(decks)
 
 
 # ------------------------------------------------------------------------------------------------------
 # (a) free vibration of small_suspension, large deformation
 # ------------------------------------------------------------------------------------------------------
-@pytest.mark.skipif(not SMALL.exists(), reason="no models/small_suspension")
 def test_free_vibration_small_suspension_large_deformation():
     """models/small_suspension about its dead-load equilibrium (load case "dead" held), large deformation,
     no damping, started at rest displaced 2 m at mid-span (1/300 of the 600 m span) in V-S-1 (0.240 Hz,
@@ -220,7 +211,6 @@ def test_lco_implicit_converges_to_explicit():
 # ------------------------------------------------------------------------------------------------------
 # the implicit solver's fixed-pattern matrices are the shared library's
 # ------------------------------------------------------------------------------------------------------
-@pytest.mark.skipif(not SMALL.exists(), reason="no models/small_suspension")
 def test_implicit_fixed_pattern_matrices_equal_the_shared_library():
     """The large-deformation implicit step assembles its reduced matrices into one fixed pattern (speed);
     at a perturbed state of small_suspension (every rigid-link arm turned, 44 slaves) they equal the

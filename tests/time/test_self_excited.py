@@ -4,9 +4,6 @@ complex eigen analysis) and against closed forms."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
@@ -16,13 +13,9 @@ from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, lin
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
 from taichi_flutter.time.self_excited import SelfExcitedForces
+from tests.helpers import decks
+from tests.helpers.paths import SYNTHETIC_RF as RF_FILE
 
-ROOT = Path(__file__).resolve().parents[2]
-RF_FILE = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
-
-_spec = importlib.util.spec_from_file_location("decks", ROOT / "tests/frequency/decks.py")
-decks = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(decks)
 
 
 @pytest.fixture(scope="module")

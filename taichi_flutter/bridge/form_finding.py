@@ -1,4 +1,4 @@
-"""Dead-load form finding of a suspension bridge (the layout of :mod:`taichi_flutter.model.suspension_bridge`).
+"""Dead-load form finding of a suspension bridge (the layout of :mod:`taichi_flutter.bridge.layout`).
 
 Goal: cable and hanger unstressed lengths (the prestress) such that under the dead load, with
 large-deformation statics, the girder sits at its design elevation, every main cable has its design sag,
@@ -38,7 +38,12 @@ import time
 
 import numpy as np
 
+from taichi_flutter import backend
+from taichi_flutter.bridge.layout import layout_to_model
 from taichi_flutter.conventions import GRAVITY
+from taichi_flutter.fem.state import StructuralState
+from taichi_flutter.fem.static import factorize, solve_static
+from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.validation import ModelError
 
 
@@ -277,8 +282,6 @@ def measure(layout, design, coords, state, truss_N):
 # ------------------------------------------------------------------------------------------------------
 def form_find(layout, run_fe: bool = True, log=None):
     """Form-find the layout; returns ``(model, report)`` (see module docstring)."""
-    from taichi_flutter.model.suspension_bridge import layout_to_model
-
     p = layout.params
     ff = p.form_finding
     say = log or (lambda msg: None)
@@ -304,11 +307,6 @@ def form_find(layout, run_fe: bool = True, log=None):
     if not run_fe:
         model = layout_to_model(layout, coords, Lu, metadata=_metadata(p, report))
         return model, _finish_report(report, design, None, model, time.perf_counter() - t0, 0, history)
-
-    from taichi_flutter import backend
-    from taichi_flutter.fem.state import StructuralState
-    from taichi_flutter.fem.static import solve_static
-    from taichi_flutter.fem.system import StructuralSystem
 
     backend.init()
     state = None
@@ -414,7 +412,7 @@ def parabolic_H_check(layout, design):
 
 def _metadata(p, report):
     meta = {
-        "source": f"built by taichi_flutter.model.suspension_bridge from {p.source}",
+        "source": f"built by taichi_flutter.bridge.builder from {p.source}",
         "bridge": {
             "builder": "suspension_bridge", "main_span": p.main_span, "side_spans": list(p.side_spans),
             "mid_span_x": 0.0, "tower_x": [-p.main_span / 2, p.main_span / 2], "girder_layout": p.girder_layout,
@@ -453,7 +451,6 @@ def _newton_correction(layout, system, state, coords, X, Lu, meas):
     from the tangent at the equilibrium: changing ``L_u`` of a truss by ``d`` changes its force by
     ``dN = -EA l / L_u^2 d`` at fixed geometry, i.e. a self-equilibrated load pair; ``du = K^-1`` of it.
     """
-    from taichi_flutter.fem.static import factorize
 
     p = layout.params
     F = system.external_force("dead")

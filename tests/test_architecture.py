@@ -1,0 +1,209 @@
+"""Layering of taichi_flutter/, checked on the source (no import of the package): no import cycle between
+its modules (lazy imports inside functions count: they are dependencies too), and no module uses another
+module's private names (``from m import _x``, ``m._x``, or ``obj._x`` where ``_x`` is defined only in
+other modules). Today's known exceptions are listed with what they wait for; each must still occur (so
+that the list shrinks as they are fixed), and nothing new may join them."""
+
+import ast
+import functools
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "taichi_flutter"
+
+#: (module, module) import cycles that wait for work in files owned by another work stream
+KNOWN_CYCLES = {
+    # commands/run.py imports run_implicit lazily and run_implicit imports run's private helpers: the
+    # run-layer refactor (issue 15 item 3 / the batch-run issue) gives them one shared module
+    frozenset({"taichi_flutter.commands.run", "taichi_flutter.commands.run_implicit"}),
+}
+
+#: (module, private name) uses that wait for the typed interfaces of issue 15 items 1-2 (plan dataclass,
+#: recorder buffers owned by the program, public clock and DofMap / StructuralSystem accessors) or for the
+#: run-layer refactor
+KNOWN_PRIVATE = {
+    ("taichi_flutter.fem.modal", "_free_full"),  # issue 15 item 1: public DofMap accessor
+    ("taichi_flutter.time.explicit", "_free_full"),  # issue 15 item 1
+    ("taichi_flutter.time.explicit", "_buf"),  # issue 15 item 1: recorder buffers owned by the program
+    ("taichi_flutter.time.explicit_stability", "_free_full"),  # issue 15 item 1
+    ("taichi_flutter.time.explicit_kernels", "_b"),  # issue 15 item 3: kernel split of explicit_kernels
+    ("taichi_flutter.time.explicit_plugins", "_b"),  # issue 15 item 3
+    ("taichi_flutter.time.explicit_kernels", "_node_map"),  # issue 15 item 1: plug-in buffers
+    ("taichi_flutter.time.explicit_kernels", "_ch_node"),  # issue 15 item 1: recorder specs
+    ("taichi_flutter.time.explicit_kernels", "_ch_dof"),  # issue 15 item 1
+    ("taichi_flutter.time.explicit_kernels", "_buf"),  # issue 15 item 1
+    ("taichi_flutter.time.implicit", "_J_nodes"),  # issue 15 item 1
+    ("taichi_flutter.time.implicit", "_spring_full"),  # issue 15 item 1: StructuralSystem accessor
+    ("taichi_flutter.time.implicit", "_spring_force"),  # issue 15 item 1
+    ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py
+    ("taichi_flutter.frequency.fullmode", "_deck_w"),  # issue 15 item 1
+    ("taichi_flutter.frequency.aero_matrices", "_check_Vr"),  # issue 15 item 1
+    ("taichi_flutter.study.runner", "_auto_dt"),  # run-layer refactor (study/runner.py, time_cases.py)
+    ("taichi_flutter.study.runner", "_lco_at"),  # run-layer refactor
+    ("taichi_flutter.commands.section_lco", "_user_error"),  # reliability work on commands/section_*.py
+    ("taichi_flutter.commands.fit_rf", "_user_error"),  # reliability work on commands/fit_rf.py
+    ("taichi_flutter.commands.run", "_step"),  # issue 15 item 1: public clock of the solver
+    ("taichi_flutter.commands.run", "_t"),  # issue 15 item 1: public clock / recorder data
+    ("taichi_flutter.commands.run", "_data"),  # issue 15 item 1
+    ("taichi_flutter.commands.run_implicit", "_mode_scale"),  # run-layer refactor
+    ("taichi_flutter.commands.run_implicit", "_default_records"),  # run-layer refactor
+    ("taichi_flutter.commands.run_implicit", "_make_recorder"),  # run-layer refactor
+    ("taichi_flutter.commands.run_implicit", "_summary"),  # run-layer refactor
+    ("taichi_flutter.commands.run_implicit", "_t"),  # issue 15 item 1
+    ("taichi_flutter.commands.run_implicit", "_data"),  # issue 15 item 1
+}
+
+
+def _modules():
+    mods = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        mods[".".join(parts)] = path
+    return mods
+
+
+def _is_private(name):
+    return name.startswith("_") and not name.startswith("__")
+
+
+@functools.lru_cache(maxsize=1)
+def _analyse():
+    """(import edges {module: set of modules}, private uses {(module, name)}, private names defined
+    {module: set})."""
+    mods = _modules()
+
+    def resolve(name):
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    trees = {m: ast.parse(p.read_text()) for m, p in mods.items()}
+    defined = {}
+    for m, tree in trees.items():
+        names = set()
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and _is_private(node.name):
+                names.add(node.name)
+            elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_private(node.attr):
+                names.add(node.attr)
+            elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store) and _is_private(node.id):
+                names.add(node.id)
+        defined[m] = names
+    defined_anywhere = set().union(*defined.values())
+
+    edges, private = {}, set()
+    for m, tree in trees.items():
+        package = m if mods[m].name == "__init__.py" else m.rpartition(".")[0]
+        out, module_alias = set(), {}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("taichi_flutter"):
+                        out.add(resolve(a.name))
+                        if a.asname:
+                            module_alias[a.asname] = resolve(a.name)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([base] if base else []))
+                if not base.startswith("taichi_flutter"):
+                    continue
+                for a in node.names:
+                    full = f"{base}.{a.name}"
+                    if full in mods:
+                        out.add(full)
+                        module_alias[a.asname or a.name] = full
+                    else:
+                        out.add(resolve(base))
+                        if _is_private(a.name):
+                            private.add((m, a.name))
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.Attribute) and _is_private(node.attr)):
+                continue
+            v = node.value
+            if isinstance(v, ast.Name) and v.id in module_alias:
+                if module_alias[v.id] != m:
+                    private.add((m, node.attr))
+            elif isinstance(v, ast.Name) and v.id in ("self", "cls"):
+                continue
+            elif node.attr in defined_anywhere and node.attr not in defined[m]:
+                private.add((m, node.attr))  # an object's private attribute, defined in other modules only
+        out.discard(m)
+        out.discard(None)
+        edges[m] = out
+    return edges, private
+
+
+def _cycles(edges):
+    """Strongly connected components of more than one module (Tarjan, iterative)."""
+    index, low, stack, on_stack, comps, counter = {}, {}, [], set(), [], [0]
+    for root in edges:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges[root])))]
+        index[root] = low[root] = counter[0]
+        counter[0] += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(edges[w]))))
+                    break
+                if w in on_stack:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    comp = set()
+                    while True:
+                        w = stack.pop()
+                        on_stack.discard(w)
+                        comp.add(w)
+                        if w == v:
+                            break
+                    if len(comp) > 1:
+                        comps.append(frozenset(comp))
+    return comps
+
+
+def test_no_import_cycle():
+    edges, _ = _analyse()
+    cycles = set(_cycles(edges))
+    assert cycles - KNOWN_CYCLES == set(), "new import cycles: " + "; ".join(" <-> ".join(sorted(c)) for c in
+                                                                          cycles - KNOWN_CYCLES)
+    assert KNOWN_CYCLES - cycles == set(), f"fixed, remove from KNOWN_CYCLES: {KNOWN_CYCLES - cycles}"
+
+
+def test_no_private_name_of_another_module():
+    _, private = _analyse()
+    assert private - KNOWN_PRIVATE == set(), f"private names used from another module: {sorted(private - KNOWN_PRIVATE)}"
+    assert KNOWN_PRIVATE - private == set(), f"fixed, remove from KNOWN_PRIVATE: {sorted(KNOWN_PRIVATE - private)}"
+
+
+def test_lower_layers_do_not_import_the_command_line():
+    """Only the CLI (cli.py, commands/) imports commands/; study/ in particular uses the neutral
+    io/json_output.py (study/runner.py still imports commands._common: run-layer refactor)."""
+    edges, _ = _analyse()
+    bad = {(m, t) for m, out in edges.items() for t in out
+           if t.startswith("taichi_flutter.commands") and not (m.startswith("taichi_flutter.commands")
+                                                               or m == "taichi_flutter.cli")}
+    assert bad <= {("taichi_flutter.study.runner", "taichi_flutter.commands._common")}, sorted(bad)
+
+
+def test_model_has_no_solver_code():
+    """model/ (data, TOML, validation, ModelBuilder) imports nothing of fem/, time/, frequency/, bridge/."""
+    edges, _ = _analyse()
+    above = ("taichi_flutter.fem", "taichi_flutter.time", "taichi_flutter.frequency", "taichi_flutter.bridge")
+    bad = {(m, t) for m, out in edges.items() if m.startswith("taichi_flutter.model") for t in out
+           if t.startswith(above)}
+    assert not bad, sorted(bad)
