@@ -32,7 +32,6 @@ KNOWN_PRIVATE = {
     ("taichi_flutter.time.explicit_kernels", "_ch_node"),  # issue 15 item 1: recorder specs
     ("taichi_flutter.time.explicit_kernels", "_ch_dof"),  # issue 15 item 1
     ("taichi_flutter.time.explicit_kernels", "_buf"),  # issue 15 item 1
-    ("taichi_flutter.time.implicit", "_J_nodes"),  # issue 15 item 1
     ("taichi_flutter.time.implicit", "_spring_full"),  # issue 15 item 1: StructuralSystem accessor
     ("taichi_flutter.time.implicit", "_spring_force"),  # issue 15 item 1
     ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py
@@ -52,6 +51,10 @@ KNOWN_PRIVATE = {
     ("taichi_flutter.commands.run_implicit", "_t"),  # issue 15 item 1
     ("taichi_flutter.commands.run_implicit", "_data"),  # issue 15 item 1
 }
+
+
+#: private attributes of Taichi's that the package sets on purpose (not names of this package's modules)
+EXTERNAL_PRIVATE = {"_is_wrapped_kernel"}  # marks a Python helper as callable in Taichi scope (fem/beam.py)
 
 
 def _modules():
@@ -85,12 +88,17 @@ def _analyse():
         for node in ast.walk(tree):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and _is_private(node.name):
                 names.add(node.name)
-            elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_private(node.attr):
-                names.add(node.attr)
+            elif (isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_private(node.attr)
+                  and isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                names.add(node.attr)  # an attribute of the module's own objects (not one set on another's)
             elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store) and _is_private(node.id):
                 names.add(node.id)
         defined[m] = names
-    defined_anywhere = set().union(*defined.values())
+    # private names the package itself gives anything (Taichi's own private attributes are not checked)
+    defined_anywhere = set().union(*defined.values()) | {
+        node.attr for tree in trees.values() for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_private(node.attr)
+    } - EXTERNAL_PRIVATE
 
     edges, private = {}, set()
     for m, tree in trees.items():

@@ -72,7 +72,7 @@ from taichi.lang import impl as ti_impl
 
 from .rotations import (
     SERIES_ANGLE,
-    _C_SERIES,
+    JINV_C_SERIES,
     left_jacobian_inv,
     left_jacobian_inv_t_derivative,
     mat_t_vec,
@@ -289,7 +289,7 @@ def g_log_so3(R, fast=False):
 def g_jinv_coef(theta, fast=False):
     """``c = (1 - (t/2) cot(t/2))/t^2`` of ``J_l^{-1} = I - T/2 + c T^2`` (as in ``rotations``)."""
     t2 = g_dot(theta, theta)
-    series = g_horner(t2, _C_SERIES)
+    series = g_horner(t2, JINV_C_SERIES)
     if fast:
         return series
     t = _b(ti.sqrt(t2))

@@ -68,7 +68,8 @@ def _horner_desc(coeffs):
     return tuple(float(c) for c in reversed(coeffs))
 
 
-_C_SERIES = _horner_desc(_JINV[:8])
+#: Horner coefficients (highest power first) of the series of c(t) in J_l^-1 = I - S/2 + c S^2, in t^2
+JINV_C_SERIES = _horner_desc(_JINV[:8])
 _DC_SERIES = _horner_desc([2 * k * _JINV[k] for k in range(1, 9)])  # c'(t)/t
 _C1_SERIES = _horner_desc([Fraction((-1) ** n, math.factorial(2 * n + 3)) for n in range(8)])
 _SINC_SERIES = _horner_desc([Fraction((-1) ** n, math.factorial(2 * n + 1)) for n in range(4)])
@@ -98,7 +99,7 @@ def _coef_c(t):
     ts = ti.select(small, 1.0, t)
     h = 0.5 * ts
     cot = ti.cos(h) / ti.sin(h)
-    c = ti.select(small, _series(t * t, _C_SERIES), 1.0 / (ts * ts) - 0.5 * cot / ts)
+    c = ti.select(small, _series(t * t, JINV_C_SERIES), 1.0 / (ts * ts) - 0.5 * cot / ts)
     dc = ti.select(
         small,
         _series(t * t, _DC_SERIES),
@@ -278,7 +279,7 @@ def _np_coef_c(t):
     ts = np.where(small, 1.0, t)
     h = 0.5 * ts
     cot = np.cos(h) / np.sin(h)
-    c = np.where(small, _np_series(t * t, _C_SERIES), 1.0 / ts**2 - 0.5 * cot / ts)
+    c = np.where(small, _np_series(t * t, JINV_C_SERIES), 1.0 / ts**2 - 0.5 * cot / ts)
     dc = np.where(
         small,
         _np_series(t * t, _DC_SERIES),
