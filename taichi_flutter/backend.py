@@ -85,3 +85,72 @@ def init(arch: str = "cpu", cpu_max_num_threads: int | None = None):
     ti.init(arch=ti_arch, **kwargs)
     _state["arch"] = arch
     return ti
+
+
+# ------------------------------------------------------------------------------------------------------
+# BLAS threads. ARPACK and SuperLU work on vectors and small dense blocks, where OpenBLAS' thread pool costs
+# far more than it gains (measured: 15x slower on 2 shared cores); the
+# frequency-domain analyses run with one thread (``single_blas_thread``). OpenBLAS is found among the
+# libraries loaded in this process (NumPy's and SciPy's copies) and driven through ctypes.
+def _openblas_handles():
+    import ctypes
+
+    out = []
+    try:
+        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower() and "/" in ln})
+    except OSError:
+        return out
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("64_", "", "_"):
+            for base in ("scipy_openblas", "openblas"):
+                setter = getattr(lib, f"{base}_set_num_threads{suffix}", None)
+                getter = getattr(lib, f"{base}_get_num_threads{suffix}", None)
+                if setter is not None and getter is not None:
+                    setter.argtypes, getter.restype = [ctypes.c_int], ctypes.c_int
+                    out.append((setter, getter))
+                    break
+            else:
+                continue
+            break
+    return out
+
+
+class blas_threads:
+    """Context manager: OpenBLAS thread count ``n`` inside, the previous counts restored after
+    (no-op where OpenBLAS is not found)."""
+
+    def __init__(self, n: int = 1):
+        self.n = n
+        self.saved = []
+
+    def __enter__(self):
+        try:
+            for setter, getter in _openblas_handles():
+                self.saved.append((setter, getter()))
+                setter(self.n)
+        except Exception:  # pragma: no cover - never let thread tuning stop an analysis
+            pass
+        return self
+
+    def __exit__(self, *exc):
+        for setter, old in self.saved:
+            try:
+                setter(old)
+            except Exception:  # pragma: no cover
+                pass
+        return False
+
+
+def single_blas_thread(fn):
+    """Decorator: run ``fn`` inside ``blas_threads(1)``."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with blas_threads(1):
+            return fn(*args, **kwargs)
+    return wrapper

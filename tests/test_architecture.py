@@ -32,8 +32,8 @@ KNOWN_PRIVATE = {
     ("taichi_flutter.time.explicit_kernels", "_ch_node"),  # issue 15 item 1: recorder specs
     ("taichi_flutter.time.explicit_kernels", "_ch_dof"),  # issue 15 item 1
     ("taichi_flutter.time.explicit_kernels", "_buf"),  # issue 15 item 1
-    ("taichi_flutter.time.implicit", "_spring_full"),  # issue 15 item 1: StructuralSystem accessor
-    ("taichi_flutter.time.implicit", "_spring_force"),  # issue 15 item 1
+    ("taichi_flutter.time.implicit_assembly", "_spring_full"),  # issue 15 item 1: StructuralSystem accessor
+    ("taichi_flutter.time.implicit_assembly", "_spring_force"),  # issue 15 item 1
     ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py
     ("taichi_flutter.frequency.fullmode", "_deck_w"),  # issue 15 item 1
     ("taichi_flutter.frequency.aero_matrices", "_check_Vr"),  # issue 15 item 1
@@ -194,7 +194,8 @@ def test_no_import_cycle():
 
 def test_no_private_name_of_another_module():
     _, private = _analyse()
-    assert private - KNOWN_PRIVATE == set(), f"private names used from another module: {sorted(private - KNOWN_PRIVATE)}"
+    new = sorted(private - KNOWN_PRIVATE)
+    assert not new, f"private names used from another module: {new}"
     assert KNOWN_PRIVATE - private == set(), f"fixed, remove from KNOWN_PRIVATE: {sorted(KNOWN_PRIVATE - private)}"
 
 

@@ -8,7 +8,7 @@ parameters file and the key (``bridge.toml: cables[2].sag_ratio: ...``).
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -209,7 +209,8 @@ def load_bridge_params(path: str | Path) -> BridgeParams:
 
 
 def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> BridgeParams:
-    """Check a parsed parameters table (the structure of ``bridge.toml``) -> :class:`BridgeParams`."""
+    """Check a parsed parameters table (the structure of ``bridge.toml``) -> :class:`BridgeParams`.
+    Each table is read by its own function, in the order of the file format; unknown keys are errors."""
     top = _Table(data, source, "")
     fmt = top.raw("format", PARAMS_FORMAT)
     if fmt != PARAMS_FORMAT:
@@ -217,10 +218,31 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
     ver = top.raw("version", PARAMS_VERSION)
     if ver != PARAMS_VERSION:
         top.fail("version", f"unsupported version {ver!r} (this package reads version {PARAMS_VERSION})")
-    name = str(top.raw("name", Path(source).parent.name or "bridge"))
-    description = str(top.raw("description", ""))
+    spans = _read_spans(top)
+    deck, deck_table = _read_deck(top, spans)
+    girder = _read_girder(top)
+    bearings = _read_bearings(top)
+    cables = _read_cables(top, deck["hanger_spacing"])
+    hangers = _read_hangers(top)
+    towers = _read_towers(top)
+    if not towers["tower_base"] < deck["deck_elevation"] < towers["tower_top"]:
+        deck_table.fail("elevation", f"{deck['deck_elevation']} m is not between the tower base "
+                                     f"({towers['tower_base']} m) and top ({towers['tower_top']} m)")
+    anchorages = _read_anchorages(top)
+    form_finding = _read_form_finding(top)
+    top.used |= {"format", "version", "name", "description"}
+    top.done()
+    p = BridgeParams(name=str(top.raw("name", Path(source).parent.name or "bridge")),
+                     description=str(top.raw("description", "")), source=source, **spans, **deck, **girder,
+                     bearings=bearings, **cables, **hangers, **towers, anchorage_elevation=anchorages,
+                     form_finding=form_finding, raw=data)
+    _check_geometry(p)
+    return p
 
-    # --- spans -----------------------------------------------------------------------------------
+
+def _read_spans(top: _Table) -> dict:
+    """[spans]: main, side (one number or [left, right]), girder layout."""
+    source = top.source
     sp = top.sub("spans")
     L = sp.num("main", positive=True)
     side = sp.raw("side")
@@ -234,8 +256,12 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
     sides = (side_t.num("left", positive=True), side_t.num("right", positive=True))
     layout = sp.choice("girder", ("main", "continuous"), "main")
     sp.done()
+    return {"main_span": L, "side_spans": sides, "girder_layout": layout}
 
-    # --- deck ------------------------------------------------------------------------------------
+
+def _read_deck(top: _Table, spans: dict):
+    """[deck]: elevation, camber, width, hanger panels; the hanger spacing must divide the hung spans."""
+    L, sides, layout = spans["main_span"], spans["side_spans"], spans["girder_layout"]
     dk = top.sub("deck")
     z_deck = dk.num("elevation")
     camber = dk.num("camber", 0.0)
@@ -256,16 +282,22 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
                                       f"({span} - 2 x {e} = {span - 2 * e} m) into whole panels")
     if abs(camber) > 0.05 * L:
         dk.fail("camber", f"{camber} m is not a plausible vertical curve for a {L} m span")
+    return {"deck_elevation": z_deck, "camber": camber, "deck_width": width, "truss_depth": depth,
+            "anchor_offset_z": anchor_dz, "hanger_spacing": s, "end_panel": e, "elements_per_panel": n_el}, dk
 
-    # --- girder ----------------------------------------------------------------------------------
+
+def _read_girder(top: _Table) -> dict:
     gt = top.sub("girder")
     sec_dead = gt.num("secondary_dead_load", 0.0, nonnegative=True)
     girder = _section(gt)
     gt.done()
     if girder.mass_per_length + sec_dead <= 0:
         gt.fail("mass_per_length", "the girder has no mass")
+    return {"girder": girder, "girder_secondary_dead_load": sec_dead}
 
-    # --- bearings --------------------------------------------------------------------------------
+
+def _read_bearings(top: _Table) -> dict:
+    """[bearings]: longitudinal 'floating' / 'restrained' / a spring (N/m); vertical, lateral, torsional."""
     bt = top.sub("bearings", required=False)
     lon = bt.raw("longitudinal", "floating")
     if isinstance(lon, bool) or not (lon in ("floating", "restrained") or isinstance(lon, (int, float))):
@@ -279,8 +311,13 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
             bt.fail(k, f"expected true or false, got {v!r}")
         bearings[k] = v
     bt.done()
+    return bearings
 
-    # --- cables ----------------------------------------------------------------------------------
+
+def _read_cables(top: _Table, hanger_spacing: float) -> dict:
+    """[cable_defaults] and [[cables]]: one CableParams per cable; load shares given for all (summing to 1)
+    or for none (then in proportion to A x sag)."""
+    source, s = top.source, hanger_spacing
     cd = top.sub("cable_defaults", required=False)
     defaults = {k: cd.raw(k) for k in ("A", "E", "mass_per_length")}
     side_seg = cd.num("side_segment_length", s, positive=True)
@@ -308,7 +345,8 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
             ct.fail("anchor_y", "cables must lie in a vertical plane: anchor_y must equal y")
         cname = str(ct.raw("name", f"cable_{i + 1}"))
         ct.done()
-        cables.append(CableParams(cname, y, sag, A, E, m, share, anchor_y))
+        cables.append(CableParams(name=cname, y=y, sag_ratio=sag, A=A, E=E, mass_per_length=m, load_share=share,
+                                  anchor_y=anchor_y))
     ys = [c.y for c in cables]
     for i in range(len(ys)):
         for j in range(i):
@@ -323,21 +361,26 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
     else:  # default: share in proportion to A * f, i.e. about the same H / A (dead-load stress) in every cable
         w = np.array([c.A * c.sag_ratio for c in cables])
         w = w / w.sum()
-        cables = [CableParams(c.name, c.y, c.sag_ratio, c.A, c.E, c.mass_per_length, float(wi), c.anchor_y)
-                  for c, wi in zip(cables, w)]
+        cables = [replace(c, load_share=float(wi)) for c, wi in zip(cables, w)]
     names = [c.name for c in cables]
     if len(set(names)) != len(names):
         top.fail("cables", f"cable names must be unique, got {names}")
+    return {"cables": tuple(cables), "side_segment_length": side_seg}
 
-    # --- hangers ---------------------------------------------------------------------------------
+
+def _read_hangers(top: _Table) -> dict:
     ht = top.sub("hangers")
     hA = ht.num("A", positive=True)
     hE = ht.num("E", positive=True)
     hm = ht.num("mass_per_length", 0.0, nonnegative=True)
     hmin = ht.num("min_length", 1.0, positive=True)
     ht.done()
+    return {"hanger_A": hA, "hanger_E": hE, "hanger_mass_per_length": hm, "hanger_min_length": hmin}
 
-    # --- towers ----------------------------------------------------------------------------------
+
+def _read_towers(top: _Table) -> dict:
+    """[towers]: elevations, saddles, legs and cross beams."""
+    source = top.source
     tt = top.sub("towers")
     base = tt.num("base_elevation", 0.0)
     ztop = tt.num("top_elevation")
@@ -359,10 +402,14 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
     for k, z in enumerate(cb_z):
         if not base < z <= ztop:
             tt.fail("cross_beam_elevations", f"{z} m is not between the tower base ({base} m) and top ({ztop} m)")
-    if not base < z_deck < ztop:
-        dk.fail("elevation", f"{z_deck} m is not between the tower base ({base} m) and top ({ztop} m)")
+    return {"tower_base": base, "tower_top": ztop, "saddle_height": saddle_h, "saddle": saddle, "leg_y": leg_y,
+            "tower_element_length": el_len, "leg": leg, "cross_beam": cross, "cross_beam_elevations": cb_z,
+            "cross_beam_elements": n_cb}
 
-    # --- anchorages ------------------------------------------------------------------------------
+
+def _read_anchorages(top: _Table) -> tuple:
+    """[anchorages]: elevation, one number or [left, right]."""
+    source = top.source
     at = top.sub("anchorages")
     ae = at.raw("elevation")
     if isinstance(ae, (int, float)) and not isinstance(ae, bool):
@@ -372,8 +419,10 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
     ae_t = _Table({"left": ae[0], "right": ae[1]}, source, at.key("elevation"))
     anchor_z = (ae_t.num("left"), ae_t.num("right"))
     at.done()
+    return anchor_z
 
-    # --- form finding ----------------------------------------------------------------------------
+
+def _read_form_finding(top: _Table) -> dict:
     ft = top.sub("form_finding", required=False)
     ff = {
         "max_iterations": ft.integer("max_iterations", 8),
@@ -383,21 +432,7 @@ def bridge_params_from_dict(data: dict, source: str = "<bridge parameters>") -> 
         "tower_precamber": bool(ft.raw("tower_precamber", True)),
     }
     ft.done()
-    top.used |= {"format", "version", "name", "description"}
-    top.done()
-
-    p = BridgeParams(
-        name=name, description=description, source=source, main_span=L, side_spans=sides, girder_layout=layout,
-        deck_elevation=z_deck, camber=camber, deck_width=width, truss_depth=depth, anchor_offset_z=anchor_dz,
-        hanger_spacing=s, end_panel=e, elements_per_panel=n_el, side_segment_length=side_seg, girder=girder,
-        girder_secondary_dead_load=sec_dead, bearings=bearings, cables=tuple(cables), hanger_A=hA, hanger_E=hE,
-        hanger_mass_per_length=hm, hanger_min_length=hmin, tower_base=base, tower_top=ztop,
-        saddle_height=saddle_h, saddle=saddle, leg_y=leg_y, tower_element_length=el_len, leg=leg,
-        cross_beam=cross, cross_beam_elevations=cb_z, cross_beam_elements=n_cb, anchorage_elevation=anchor_z,
-        form_finding=ff, raw=data,
-    )
-    _check_geometry(p)
-    return p
+    return ff
 
 
 def _check_geometry(p: BridgeParams):

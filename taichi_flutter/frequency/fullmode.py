@@ -55,78 +55,13 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
 from taichi_flutter import conventions as cv
+from taichi_flutter.backend import single_blas_thread
 from taichi_flutter.fem.damping import rayleigh_coefficients
 from taichi_flutter.fem.modal import ModalResult, modal_analysis
 from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.frequency.aero_matrices import AMPLITUDE_COMPONENT, DeckAero, NodeTransfer
-
-
-# ---------------------------------------------------------------------------------------------------
-# BLAS threads: ARPACK and SuperLU work on vectors and small dense blocks; OpenBLAS' thread pool costs
-# far more than it gains there (measured: 15x slower on 2 shared cores). Analyses run with one thread.
-def _openblas_handles():
-    import ctypes
-
-    out = []
-    try:
-        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower() and "/" in ln})
-    except OSError:
-        return out
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for suffix in ("64_", "", "_"):
-            for base in ("scipy_openblas", "openblas"):
-                setter = getattr(lib, f"{base}_set_num_threads{suffix}", None)
-                getter = getattr(lib, f"{base}_get_num_threads{suffix}", None)
-                if setter is not None and getter is not None:
-                    setter.argtypes, getter.restype = [ctypes.c_int], ctypes.c_int
-                    out.append((setter, getter))
-                    break
-            else:
-                continue
-            break
-    return out
-
-
-class blas_threads:
-    """Context manager: OpenBLAS thread count ``n`` inside, the previous counts restored after
-    (no-op where OpenBLAS is not found)."""
-
-    def __init__(self, n: int = 1):
-        self.n = n
-        self.saved = []
-
-    def __enter__(self):
-        try:
-            for setter, getter in _openblas_handles():
-                self.saved.append((setter, getter()))
-                setter(self.n)
-        except Exception:  # pragma: no cover - never let thread tuning stop an analysis
-            pass
-        return self
-
-    def __exit__(self, *exc):
-        for setter, old in self.saved:
-            try:
-                setter(old)
-            except Exception:  # pragma: no cover
-                pass
-        return False
-
-
-def single_blas_thread(fn):
-    """Decorator: run ``fn`` inside ``blas_threads(1)``."""
-    import functools
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with blas_threads(1):
-            return fn(*args, **kwargs)
-    return wrapper
+from taichi_flutter.time.progress import ProgressBar
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -699,37 +634,6 @@ def linear_flutter(solver, speeds, branches, amplitude=None, tol=1e-7) -> Linear
 
 # ---------------------------------------------------------------------------------------------------
 # nonlinear full mode (Fig. 2)
-class Progress:
-    """A one-line progress bar on stderr (no dependency)."""
-
-    def __init__(self, total: int, label: str = "", stream=None, enabled: bool = True, width: int = 30):
-        self.total, self.label, self.width = max(int(total), 1), label, width
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.done = 0
-        self.t0 = time.perf_counter()
-
-    def update(self, n: int = 1, text: str = ""):
-        self.done += n
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if self.done < self.total and now - getattr(self, "_last", 0.0) < 0.5:  # at most 2 updates/s
-            return
-        self._last = now
-        f = self.done / self.total
-        bar = "#" * int(f * self.width) + "." * (self.width - int(f * self.width))
-        el = time.perf_counter() - self.t0
-        eta = el / f - el if f > 0 else 0.0
-        self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total} {el:6.1f}s eta {eta:6.1f}s {text:30s}")
-        self.stream.flush()
-
-    def close(self):
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 def _normalise_shape(r: np.ndarray, i_max: int) -> np.ndarray:
     ref = r[i_max]
     if not ref > 0:
@@ -860,7 +764,7 @@ def nonlinear_scan(solver, speeds, amplitudes, branch: int, *, scheme: str = "me
     iters = np.zeros((nA, nU), dtype=int)
     conv = np.zeros((nA, nU), dtype=bool)
     pts = [[None] * nU for _ in range(nA)]
-    bar = Progress(nA * nU, f"{name or prob.mode_name(branch)} {solver.kind}", enabled=progress)
+    bar = ProgressBar(nA * nU, f"{name or prob.mode_name(branch)} {solver.kind}", enabled=progress)
     kw = dict(dof=dof, scheme=scheme, tol_omega=tol_omega, tol_shape=tol_shape, shape_mode=shape_mode)
     first = start_branch(solver, branch, float(speeds[0]), amplitudes[0] * shape0)  # homotopy from mode j
     first.shape = shape0

@@ -51,282 +51,331 @@ def loads_model(text: str, source: str = "<string>") -> Model:
 
 
 def model_from_dict(data: dict, source: str = "<dict>") -> Model:
-    """Build a validated :class:`Model` from the parsed TOML structure."""
-    ck = Checker(source)
-    ck.unknown_keys(data, _TOP_KEYS, "top level")
-    fmt = data.get("format")
-    if fmt != FORMAT_NAME:
-        ck.fail("format", f"expected {FORMAT_NAME!r}, got {fmt!r}")
-    version = data.get("version")
-    if version != FORMAT_VERSION:
-        ck.fail("version", f"unsupported version {version!r} (this package reads version {FORMAT_VERSION})")
-    units = data.get("units", "SI")
-    if units != "SI":
-        ck.fail("units", f"only 'SI' is supported, got {units!r}")
-    name = str(data.get("name", Path(source).stem))
-
-    # --- nodes -------------------------------------------------------------------------------------
-    nodes = ck.require(data, "nodes", "top level")
-    if not isinstance(nodes, list) or not nodes:
-        ck.fail("nodes", "expected a non-empty list of {id, x, y, z} tables")
-    node_ids = np.empty(len(nodes), dtype=np.int64)
-    coords = np.empty((len(nodes), 3))
-    for i, nd in enumerate(nodes):
-        entry = f"nodes[{i}]"
-        ck.unknown_keys(nd, {"id", "x", "y", "z"}, entry)
-        node_ids[i] = ck.integer(ck.require(nd, "id", entry), f"{entry}.id")
-        for j, key in enumerate("xyz"):
-            coords[i, j] = ck.number(ck.require(nd, key, entry), f"{entry} (id {node_ids[i]}).{key}")
-    uniq, counts = np.unique(node_ids, return_counts=True)
-    if np.any(counts > 1):
-        ck.fail("nodes", f"duplicate node id {int(uniq[counts > 1][0])}")
-    index_of = {int(nid): i for i, nid in enumerate(node_ids)}
-
-    def node_ref(value, entry):
-        nid = ck.integer(value, entry)
-        if nid not in index_of:
-            ck.fail(entry, f"unknown node id {nid}")
-        return index_of[nid]
-
-    # --- groups ------------------------------------------------------------------------------------
-    groups = {}
-    for gname, ids in (data.get("groups") or {}).items():
-        if not isinstance(ids, list):
-            ck.fail(f"groups.{gname}", f"expected a list of node ids, got {ids!r}")
-        groups[gname] = np.array([node_ref(v, f"groups.{gname}[{k}]") for k, v in enumerate(ids)], dtype=np.int64)
-
-    # --- materials, sections -----------------------------------------------------------------------
-    materials = {}
-    for mname, m in (data.get("materials") or {}).items():
-        entry = f"materials.{mname}"
-        ck.unknown_keys(m, {"E", "G", "density"}, entry)
-        materials[mname] = Material(
-            mname,
-            E=ck.number(ck.require(m, "E", entry), f"{entry}.E", positive=True),
-            G=ck.number(ck.require(m, "G", entry), f"{entry}.G", positive=True),
-            density=ck.number(m.get("density", 0.0), f"{entry}.density", nonnegative=True),
-        )
-    sections = {}
-    for sname, s in (data.get("sections") or {}).items():
-        entry = f"sections.{sname}"
-        ck.unknown_keys(s, {"A", "Iy", "Iz", "J", "material", "mass_per_length", "polar_mass_per_length",
-                            "rotary_inertia_per_length"}, entry)
-        mat = ck.require(s, "material", entry)
-        if mat not in materials:
-            ck.fail(f"{entry}.material", f"unknown material {mat!r}")
-        props = {k: ck.number(ck.require(s, k, entry), f"{entry}.{k}", positive=True) for k in ("A", "Iy", "Iz", "J")}
-        rho = materials[mat].density
-        mpl = ck.number(s.get("mass_per_length", rho * props["A"]), f"{entry}.mass_per_length", nonnegative=True)
-        pmpl = ck.number(s.get("polar_mass_per_length", rho * (props["Iy"] + props["Iz"])),
-                         f"{entry}.polar_mass_per_length", nonnegative=True)
-        rot = s.get("rotary_inertia_per_length")
-        if rot is not None:
-            rot = ck.number(rot, f"{entry}.rotary_inertia_per_length", positive=True)
-        sections[sname] = Section(sname, material=mat, mass_per_length=mpl, polar_mass_per_length=pmpl,
-                                  rotary_inertia_per_length=rot, **props)
-    section_list = tuple(sections)
-    section_index = {s: i for i, s in enumerate(section_list)}
-
-    # --- beams -------------------------------------------------------------------------------------
-    beams_in = data.get("beams") or []
-    nb = len(beams_in)
-    b_ids = np.empty(nb, dtype=np.int64)
-    b_nodes = np.empty((nb, 2), dtype=np.int64)
-    b_sec = np.empty(nb, dtype=np.int64)
-    b_ori = np.empty((nb, 3))
-    for i, b in enumerate(beams_in):
-        entry = f"beams[{i}]"
-        ck.unknown_keys(b, {"id", "nodes", "section", "orientation"}, entry)
-        b_ids[i] = ck.integer(ck.require(b, "id", entry), f"{entry}.id")
-        entry = f"beams[{i}] (id {b_ids[i]})"
-        nn = ck.require(b, "nodes", entry)
-        if not isinstance(nn, list) or len(nn) != 2:
-            ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
-        b_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
-        sec = ck.require(b, "section", entry)
-        if sec not in section_index:
-            ck.fail(f"{entry}.section", f"unknown section {sec!r}")
-        b_sec[i] = section_index[sec]
-        b_ori[i] = ck.vector(ck.require(b, "orientation", entry), f"{entry}.orientation", 3)
-        chord = coords[b_nodes[i, 1]] - coords[b_nodes[i, 0]]
-        length = float(np.linalg.norm(chord))
-        if length <= 1e-9:
-            ck.fail(f"{entry}.nodes", f"zero-length element (nodes {nn[0]} and {nn[1]} coincide)")
-        ori_norm = float(np.linalg.norm(b_ori[i]))
-        if ori_norm == 0.0 or np.linalg.norm(np.cross(chord / length, b_ori[i] / ori_norm)) < 1e-6:
-            ck.fail(f"{entry}.orientation", f"orientation vector {b[ 'orientation']!r} is parallel to the element "
-                                            f"axis {chord.round(6).tolist()} (or zero)")
-    _check_unique(ck, b_ids, "beams")
-
-    # --- trusses -----------------------------------------------------------------------------------
-    tr_in = data.get("trusses") or []
-    nt = len(tr_in)
-    t_ids = np.empty(nt, dtype=np.int64)
-    t_nodes = np.empty((nt, 2), dtype=np.int64)
-    t_A, t_E, t_m, t_Lu = (np.empty(nt) for _ in range(4))
-    t_tens = np.zeros(nt, dtype=bool)
-    for i, t in enumerate(tr_in):
-        entry = f"trusses[{i}]"
-        ck.unknown_keys(t, {"id", "nodes", "A", "E", "material", "mass_per_length", "tension_only", "tension",
-                            "initial_strain", "unstressed_length"}, entry)
-        t_ids[i] = ck.integer(ck.require(t, "id", entry), f"{entry}.id")
-        entry = f"trusses[{i}] (id {t_ids[i]})"
-        nn = ck.require(t, "nodes", entry)
-        if not isinstance(nn, list) or len(nn) != 2:
-            ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
-        t_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
-        length = float(np.linalg.norm(coords[t_nodes[i, 1]] - coords[t_nodes[i, 0]]))
-        if length <= 1e-9:
-            ck.fail(f"{entry}.nodes", f"zero-length element (nodes {nn[0]} and {nn[1]} coincide)")
-        t_A[i] = ck.number(ck.require(t, "A", entry), f"{entry}.A", positive=True)
-        mat = t.get("material")
-        if mat is not None and mat not in materials:
-            ck.fail(f"{entry}.material", f"unknown material {mat!r}")
-        if "E" in t:
-            t_E[i] = ck.number(t["E"], f"{entry}.E", positive=True)
-        elif mat is not None:
-            t_E[i] = materials[mat].E
-        else:
-            ck.fail(entry, "needs 'E' or 'material'")
-        rho = materials[mat].density if mat is not None else 0.0
-        t_m[i] = ck.number(t.get("mass_per_length", rho * t_A[i]), f"{entry}.mass_per_length", nonnegative=True)
-        t_tens[i] = bool(t.get("tension_only", False))
-        given = [k for k in ("tension", "initial_strain", "unstressed_length") if k in t]
-        if len(given) > 1:
-            ck.fail(entry, f"give at most one of tension, initial_strain, unstressed_length (got {given})")
-        EA = t_E[i] * t_A[i]
-        if not given:
-            t_Lu[i] = length
-        elif given[0] == "tension":
-            tension = ck.number(t["tension"], f"{entry}.tension")
-            if tension <= -EA:
-                ck.fail(f"{entry}.tension", f"compression {tension!r} N exceeds EA = {EA:g} N")
-            t_Lu[i] = length / (1.0 + tension / EA)
-        elif given[0] == "initial_strain":
-            eps = ck.number(t["initial_strain"], f"{entry}.initial_strain")
-            if eps <= -1.0:
-                ck.fail(f"{entry}.initial_strain", f"strain {eps!r} must be > -1")
-            t_Lu[i] = length / (1.0 + eps)
-        else:
-            t_Lu[i] = ck.number(t["unstressed_length"], f"{entry}.unstressed_length", positive=True)
-    _check_unique(ck, t_ids, "trusses")
-
-    # --- rigid links -------------------------------------------------------------------------------
-    rl_id, rl_m, rl_s = [], [], []
-    for i, rl in enumerate(data.get("rigid_links") or []):
-        entry = f"rigid_links[{i}]"
-        ck.unknown_keys(rl, {"id", "master", "slaves"}, entry)
-        lid = ck.integer(rl.get("id", i + 1), f"{entry}.id")
-        m = node_ref(ck.require(rl, "master", entry), f"{entry}.master")
-        slaves = ck.require(rl, "slaves", entry)
-        if not isinstance(slaves, list) or not slaves:
-            ck.fail(f"{entry}.slaves", f"expected a non-empty list of node ids, got {slaves!r}")
-        for k, sv in enumerate(slaves):
-            s = node_ref(sv, f"{entry}.slaves[{k}]")
-            if s == m:
-                ck.fail(f"{entry}.slaves[{k}]", f"node {sv} is the master of its own link")
-            rl_id.append(lid), rl_m.append(m), rl_s.append(s)
-    rl_s_arr = np.array(rl_s, dtype=np.int64)
-    if len(rl_s_arr):
-        uniq, counts = np.unique(rl_s_arr, return_counts=True)
-        if np.any(counts > 1):
-            ck.fail("rigid_links", f"node {int(node_ids[uniq[counts > 1][0]])} is the slave of two links")
-        masters_that_are_slaves = set(rl_m) & set(rl_s)
-        if masters_that_are_slaves:
-            ck.fail("rigid_links", f"node {int(node_ids[min(masters_that_are_slaves)])} is both a master and a "
-                                   "slave (chained links are not supported)")
-
-    # --- supports ----------------------------------------------------------------------------------
-    n = len(node_ids)
-    fixed = np.zeros((n, 6), dtype=bool)
-    springs = np.zeros((n, 6))
-    for i, sp in enumerate(data.get("supports") or []):
-        entry = f"supports[{i}]"
-        ck.unknown_keys(sp, {"node", "fixed", "springs"}, entry)
-        k = node_ref(ck.require(sp, "node", entry), f"{entry}.node")
-        fx = sp.get("fixed", [])
-        if fx == "all":
-            fx = list(DOF_NAMES)
-        if not isinstance(fx, list):
-            ck.fail(f"{entry}.fixed", f"expected 'all' or a list of DOF names, got {fx!r}")
-        for d in fx:
-            if d not in DOF_INDEX:
-                ck.fail(f"{entry}.fixed", f"unknown DOF {d!r}; use {', '.join(DOF_NAMES)}")
-            fixed[k, DOF_INDEX[d]] = True
-        for d, val in (sp.get("springs") or {}).items():
-            if d not in DOF_INDEX:
-                ck.fail(f"{entry}.springs", f"unknown DOF {d!r}; use {', '.join(DOF_NAMES)}")
-            springs[k, DOF_INDEX[d]] += ck.number(val, f"{entry}.springs.{d}", positive=True)
-    if len(rl_s_arr) and (fixed[rl_s_arr].any() or springs[rl_s_arr].any()):
-        bad = rl_s_arr[np.flatnonzero(fixed[rl_s_arr].any(axis=1) | (springs[rl_s_arr] != 0).any(axis=1))[0]]
-        ck.fail("supports", f"node {int(node_ids[bad])} is a rigid-link slave and cannot be supported: "
-                            "support its master instead")
-
-    # --- nodal masses ------------------------------------------------------------------------------
-    nodal_mass = np.zeros((n, 6))
-    for i, nm in enumerate(data.get("nodal_masses") or []):
-        entry = f"nodal_masses[{i}]"
-        ck.unknown_keys(nm, {"node", "mass", "inertia"}, entry)
-        k = node_ref(ck.require(nm, "node", entry), f"{entry}.node")
-        mass = nm.get("mass", 0.0)
-        if isinstance(mass, list):
-            nodal_mass[k, :3] += [ck.number(v, f"{entry}.mass[{j}]", nonnegative=True) for j, v in enumerate(mass)]
-            if len(mass) != 3:
-                ck.fail(f"{entry}.mass", f"expected a number or 3 numbers, got {mass!r}")
-        else:
-            nodal_mass[k, :3] += ck.number(mass, f"{entry}.mass", nonnegative=True)
-        inertia = nm.get("inertia", [0.0, 0.0, 0.0])
-        nodal_mass[k, 3:] += [ck.number(v, f"{entry}.inertia[{j}]", nonnegative=True)
-                              for j, v in enumerate(ck.vector(inertia, f"{entry}.inertia", 3))]
-
-    # --- load cases --------------------------------------------------------------------------------
-    load_cases = {}
-    for lname, lc in (data.get("load_cases") or {}).items():
-        entry = f"load_cases.{lname}"
-        ck.unknown_keys(lc, {"gravity", "nodal"}, entry)
-        grav = ck.number(lc.get("gravity", 0.0), f"{entry}.gravity")
-        nodal = np.zeros((n, 6))
-        for j, nl in enumerate(lc.get("nodal") or []):
-            e2 = f"{entry}.nodal[{j}]"
-            ck.unknown_keys(nl, {"node", "force", "moment"}, e2)
-            k = node_ref(ck.require(nl, "node", e2), f"{e2}.node")
-            nodal[k, :3] += ck.vector(nl.get("force", [0.0, 0.0, 0.0]), f"{e2}.force", 3)
-            nodal[k, 3:] += ck.vector(nl.get("moment", [0.0, 0.0, 0.0]), f"{e2}.moment", 3)
-        load_cases[lname] = LoadCase(lname, grav, nodal)
-
-    # --- initial state -----------------------------------------------------------------------------
-    init = None
-    if "initial_state" in data:
-        entry = "initial_state"
-        ck.unknown_keys(data[entry], {"displacements"}, entry)
-        init = np.zeros((n, 6))
-        for j, dv in enumerate(data[entry].get("displacements") or []):
-            e2 = f"{entry}.displacements[{j}]"
-            ck.unknown_keys(dv, {"node", "u"}, e2)
-            k = node_ref(ck.require(dv, "node", e2), f"{e2}.node")
-            init[k] = ck.vector(ck.require(dv, "u", e2), f"{e2}.u", 6)
-
-    model = Model(
-        name=name,
-        node_ids=node_ids,
-        coords=coords,
-        groups=groups,
-        materials=materials,
-        sections=sections,
-        section_list=section_list,
-        beams=BeamSet(b_ids, b_nodes, b_sec, b_ori),
-        trusses=TrussSet(t_ids, t_nodes, t_A, t_E, t_m, t_Lu, t_tens),
-        rigid_links=RigidLinks(np.array(rl_id, dtype=np.int64), np.array(rl_m, dtype=np.int64), rl_s_arr),
-        fixed=fixed,
-        springs=springs,
-        nodal_mass=nodal_mass,
-        load_cases=load_cases,
-        initial_displacement=init,
-        metadata=dict(data.get("metadata") or {}),
-        source=source,
-    )
-    _check_connected(ck, model)
+    """Build a validated :class:`Model` from the parsed TOML structure (each table read and checked by
+    :class:`_ModelReader`, in the order of the format)."""
+    r = _ModelReader(data, source)
+    name = r.header()
+    node_ids, coords = r.nodes()
+    groups = r.groups()
+    materials = r.materials()
+    sections = r.sections(materials)
+    beams = r.beams(sections)
+    trusses = r.trusses(materials)
+    rigid_links = r.rigid_links()
+    fixed, springs = r.supports(rigid_links)
+    nodal_mass = r.nodal_masses()
+    load_cases = r.load_cases()
+    initial_displacement = r.initial_state()
+    model = Model(name=name, node_ids=node_ids, coords=coords, groups=groups, materials=materials, sections=sections,
+                  section_list=tuple(sections), beams=beams, trusses=trusses, rigid_links=rigid_links, fixed=fixed,
+                  springs=springs, nodal_mass=nodal_mass, load_cases=load_cases,
+                  initial_displacement=initial_displacement, metadata=dict(data.get("metadata") or {}), source=source)
+    _check_connected(r.ck, model)
     return model
+
+
+class _ModelReader:
+    """Reads the tables of one model dictionary, checking every value (errors name ``source``, the entry
+    and the value); node references resolve against the nodes read first."""
+
+    def __init__(self, data: dict, source: str):
+        self.data, self.source = data, source
+        self.ck = Checker(source)
+        self.node_ids = self.coords = None
+        self.index_of: dict = {}
+
+    def header(self) -> str:
+        """Check format, version and units; the model's name."""
+        ck, data, source = self.ck, self.data, self.source
+        ck.unknown_keys(data, _TOP_KEYS, "top level")
+        fmt = data.get("format")
+        if fmt != FORMAT_NAME:
+            ck.fail("format", f"expected {FORMAT_NAME!r}, got {fmt!r}")
+        version = data.get("version")
+        if version != FORMAT_VERSION:
+            ck.fail("version", f"unsupported version {version!r} (this package reads version {FORMAT_VERSION})")
+        units = data.get("units", "SI")
+        if units != "SI":
+            ck.fail("units", f"only 'SI' is supported, got {units!r}")
+        return str(data.get("name", Path(source).stem))
+
+    def nodes(self):
+        """(node ids (N,), coordinates (N, 3)); unique ids."""
+        ck, data = self.ck, self.data
+        nodes = ck.require(data, "nodes", "top level")
+        if not isinstance(nodes, list) or not nodes:
+            ck.fail("nodes", "expected a non-empty list of {id, x, y, z} tables")
+        node_ids = np.empty(len(nodes), dtype=np.int64)
+        coords = np.empty((len(nodes), 3))
+        for i, nd in enumerate(nodes):
+            entry = f"nodes[{i}]"
+            ck.unknown_keys(nd, {"id", "x", "y", "z"}, entry)
+            node_ids[i] = ck.integer(ck.require(nd, "id", entry), f"{entry}.id")
+            for j, key in enumerate("xyz"):
+                coords[i, j] = ck.number(ck.require(nd, key, entry), f"{entry} (id {node_ids[i]}).{key}")
+        uniq, counts = np.unique(node_ids, return_counts=True)
+        if np.any(counts > 1):
+            ck.fail("nodes", f"duplicate node id {int(uniq[counts > 1][0])}")
+        index_of = {int(nid): i for i, nid in enumerate(node_ids)}
+        self.node_ids, self.coords, self.index_of = node_ids, coords, index_of
+        return node_ids, coords
+
+    def node_ref(self, value, entry) -> int:
+        """The index of the node whose id is ``value``."""
+        nid = self.ck.integer(value, entry)
+        if nid not in self.index_of:
+            self.ck.fail(entry, f"unknown node id {nid}")
+        return self.index_of[nid]
+
+    def groups(self) -> dict:
+        """{name: node indices}."""
+        ck, data, node_ref = self.ck, self.data, self.node_ref
+        groups = {}
+        for gname, ids in (data.get("groups") or {}).items():
+            if not isinstance(ids, list):
+                ck.fail(f"groups.{gname}", f"expected a list of node ids, got {ids!r}")
+            groups[gname] = np.array([node_ref(v, f"groups.{gname}[{k}]") for k, v in enumerate(ids)], dtype=np.int64)
+        return groups
+
+    def materials(self) -> dict:
+        ck, data = self.ck, self.data
+        materials = {}
+        for mname, m in (data.get("materials") or {}).items():
+            entry = f"materials.{mname}"
+            ck.unknown_keys(m, {"E", "G", "density"}, entry)
+            materials[mname] = Material(
+                mname,
+                E=ck.number(ck.require(m, "E", entry), f"{entry}.E", positive=True),
+                G=ck.number(ck.require(m, "G", entry), f"{entry}.G", positive=True),
+                density=ck.number(m.get("density", 0.0), f"{entry}.density", nonnegative=True),
+            )
+        return materials
+
+    def sections(self, materials: dict) -> dict:
+        ck, data = self.ck, self.data
+        sections = {}
+        for sname, s in (data.get("sections") or {}).items():
+            entry = f"sections.{sname}"
+            ck.unknown_keys(s, {"A", "Iy", "Iz", "J", "material", "mass_per_length", "polar_mass_per_length",
+                                "rotary_inertia_per_length"}, entry)
+            mat = ck.require(s, "material", entry)
+            if mat not in materials:
+                ck.fail(f"{entry}.material", f"unknown material {mat!r}")
+            props = {k: ck.number(ck.require(s, k, entry), f"{entry}.{k}", positive=True)
+                     for k in ("A", "Iy", "Iz", "J")}
+            rho = materials[mat].density
+            mpl = ck.number(s.get("mass_per_length", rho * props["A"]), f"{entry}.mass_per_length", nonnegative=True)
+            pmpl = ck.number(s.get("polar_mass_per_length", rho * (props["Iy"] + props["Iz"])),
+                             f"{entry}.polar_mass_per_length", nonnegative=True)
+            rot = s.get("rotary_inertia_per_length")
+            if rot is not None:
+                rot = ck.number(rot, f"{entry}.rotary_inertia_per_length", positive=True)
+            sections[sname] = Section(sname, material=mat, mass_per_length=mpl, polar_mass_per_length=pmpl,
+                                      rotary_inertia_per_length=rot, **props)
+        return sections
+
+    def beams(self, sections: dict) -> BeamSet:
+        ck, data, node_ref, coords = self.ck, self.data, self.node_ref, self.coords
+        section_index = {s: i for i, s in enumerate(sections)}
+        beams_in = data.get("beams") or []
+        nb = len(beams_in)
+        b_ids = np.empty(nb, dtype=np.int64)
+        b_nodes = np.empty((nb, 2), dtype=np.int64)
+        b_sec = np.empty(nb, dtype=np.int64)
+        b_ori = np.empty((nb, 3))
+        for i, b in enumerate(beams_in):
+            entry = f"beams[{i}]"
+            ck.unknown_keys(b, {"id", "nodes", "section", "orientation"}, entry)
+            b_ids[i] = ck.integer(ck.require(b, "id", entry), f"{entry}.id")
+            entry = f"beams[{i}] (id {b_ids[i]})"
+            nn = ck.require(b, "nodes", entry)
+            if not isinstance(nn, list) or len(nn) != 2:
+                ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
+            b_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
+            sec = ck.require(b, "section", entry)
+            if sec not in section_index:
+                ck.fail(f"{entry}.section", f"unknown section {sec!r}")
+            b_sec[i] = section_index[sec]
+            b_ori[i] = ck.vector(ck.require(b, "orientation", entry), f"{entry}.orientation", 3)
+            chord = coords[b_nodes[i, 1]] - coords[b_nodes[i, 0]]
+            length = float(np.linalg.norm(chord))
+            if length <= 1e-9:
+                ck.fail(f"{entry}.nodes", f"zero-length element (nodes {nn[0]} and {nn[1]} coincide)")
+            ori_norm = float(np.linalg.norm(b_ori[i]))
+            if ori_norm == 0.0 or np.linalg.norm(np.cross(chord / length, b_ori[i] / ori_norm)) < 1e-6:
+                ck.fail(f"{entry}.orientation", f"orientation vector {b[ 'orientation']!r} is parallel to the element "
+                                                f"axis {chord.round(6).tolist()} (or zero)")
+        _check_unique(ck, b_ids, "beams")
+        return BeamSet(ids=b_ids, nodes=b_nodes, section=b_sec, orientation=b_ori)
+
+    def trusses(self, materials: dict) -> TrussSet:
+        """Trusses and cables; the prestress (tension, initial strain or unstressed length) as the
+        unstressed length."""
+        ck, data, node_ref, coords = self.ck, self.data, self.node_ref, self.coords
+        tr_in = data.get("trusses") or []
+        nt = len(tr_in)
+        t_ids = np.empty(nt, dtype=np.int64)
+        t_nodes = np.empty((nt, 2), dtype=np.int64)
+        t_A, t_E, t_m, t_Lu = (np.empty(nt) for _ in range(4))
+        t_tens = np.zeros(nt, dtype=bool)
+        for i, t in enumerate(tr_in):
+            entry = f"trusses[{i}]"
+            ck.unknown_keys(t, {"id", "nodes", "A", "E", "material", "mass_per_length", "tension_only", "tension",
+                                "initial_strain", "unstressed_length"}, entry)
+            t_ids[i] = ck.integer(ck.require(t, "id", entry), f"{entry}.id")
+            entry = f"trusses[{i}] (id {t_ids[i]})"
+            nn = ck.require(t, "nodes", entry)
+            if not isinstance(nn, list) or len(nn) != 2:
+                ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
+            t_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
+            length = float(np.linalg.norm(coords[t_nodes[i, 1]] - coords[t_nodes[i, 0]]))
+            if length <= 1e-9:
+                ck.fail(f"{entry}.nodes", f"zero-length element (nodes {nn[0]} and {nn[1]} coincide)")
+            t_A[i] = ck.number(ck.require(t, "A", entry), f"{entry}.A", positive=True)
+            mat = t.get("material")
+            if mat is not None and mat not in materials:
+                ck.fail(f"{entry}.material", f"unknown material {mat!r}")
+            if "E" in t:
+                t_E[i] = ck.number(t["E"], f"{entry}.E", positive=True)
+            elif mat is not None:
+                t_E[i] = materials[mat].E
+            else:
+                ck.fail(entry, "needs 'E' or 'material'")
+            rho = materials[mat].density if mat is not None else 0.0
+            t_m[i] = ck.number(t.get("mass_per_length", rho * t_A[i]), f"{entry}.mass_per_length", nonnegative=True)
+            t_tens[i] = bool(t.get("tension_only", False))
+            given = [k for k in ("tension", "initial_strain", "unstressed_length") if k in t]
+            if len(given) > 1:
+                ck.fail(entry, f"give at most one of tension, initial_strain, unstressed_length (got {given})")
+            EA = t_E[i] * t_A[i]
+            if not given:
+                t_Lu[i] = length
+            elif given[0] == "tension":
+                tension = ck.number(t["tension"], f"{entry}.tension")
+                if tension <= -EA:
+                    ck.fail(f"{entry}.tension", f"compression {tension!r} N exceeds EA = {EA:g} N")
+                t_Lu[i] = length / (1.0 + tension / EA)
+            elif given[0] == "initial_strain":
+                eps = ck.number(t["initial_strain"], f"{entry}.initial_strain")
+                if eps <= -1.0:
+                    ck.fail(f"{entry}.initial_strain", f"strain {eps!r} must be > -1")
+                t_Lu[i] = length / (1.0 + eps)
+            else:
+                t_Lu[i] = ck.number(t["unstressed_length"], f"{entry}.unstressed_length", positive=True)
+        _check_unique(ck, t_ids, "trusses")
+        return TrussSet(ids=t_ids, nodes=t_nodes, A=t_A, E=t_E, mass_per_length=t_m, unstressed_length=t_Lu,
+                        tension_only=t_tens)
+
+    def rigid_links(self) -> RigidLinks:
+        """One (link, master, slave) row per slave; no slave of two links, no chained links."""
+        ck, data, node_ref, node_ids = self.ck, self.data, self.node_ref, self.node_ids
+        rl_id, rl_m, rl_s = [], [], []
+        for i, rl in enumerate(data.get("rigid_links") or []):
+            entry = f"rigid_links[{i}]"
+            ck.unknown_keys(rl, {"id", "master", "slaves"}, entry)
+            lid = ck.integer(rl.get("id", i + 1), f"{entry}.id")
+            m = node_ref(ck.require(rl, "master", entry), f"{entry}.master")
+            slaves = ck.require(rl, "slaves", entry)
+            if not isinstance(slaves, list) or not slaves:
+                ck.fail(f"{entry}.slaves", f"expected a non-empty list of node ids, got {slaves!r}")
+            for k, sv in enumerate(slaves):
+                s = node_ref(sv, f"{entry}.slaves[{k}]")
+                if s == m:
+                    ck.fail(f"{entry}.slaves[{k}]", f"node {sv} is the master of its own link")
+                rl_id.append(lid), rl_m.append(m), rl_s.append(s)
+        rl_s_arr = np.array(rl_s, dtype=np.int64)
+        if len(rl_s_arr):
+            uniq, counts = np.unique(rl_s_arr, return_counts=True)
+            if np.any(counts > 1):
+                ck.fail("rigid_links", f"node {int(node_ids[uniq[counts > 1][0]])} is the slave of two links")
+            masters_that_are_slaves = set(rl_m) & set(rl_s)
+            if masters_that_are_slaves:
+                ck.fail("rigid_links", f"node {int(node_ids[min(masters_that_are_slaves)])} is both a master and a "
+                                       "slave (chained links are not supported)")
+        return RigidLinks(link_id=np.array(rl_id, dtype=np.int64), master=np.array(rl_m, dtype=np.int64),
+                          slave=rl_s_arr)
+
+    def supports(self, rigid_links: RigidLinks):
+        """(fixed (N, 6) bool, springs (N, 6)); a rigid-link slave cannot be supported."""
+        ck, data, node_ref, node_ids = self.ck, self.data, self.node_ref, self.node_ids
+        rl_s_arr = rigid_links.slave
+        n = len(node_ids)
+        fixed = np.zeros((n, 6), dtype=bool)
+        springs = np.zeros((n, 6))
+        for i, sp in enumerate(data.get("supports") or []):
+            entry = f"supports[{i}]"
+            ck.unknown_keys(sp, {"node", "fixed", "springs"}, entry)
+            k = node_ref(ck.require(sp, "node", entry), f"{entry}.node")
+            fx = sp.get("fixed", [])
+            if fx == "all":
+                fx = list(DOF_NAMES)
+            if not isinstance(fx, list):
+                ck.fail(f"{entry}.fixed", f"expected 'all' or a list of DOF names, got {fx!r}")
+            for d in fx:
+                if d not in DOF_INDEX:
+                    ck.fail(f"{entry}.fixed", f"unknown DOF {d!r}; use {', '.join(DOF_NAMES)}")
+                fixed[k, DOF_INDEX[d]] = True
+            for d, val in (sp.get("springs") or {}).items():
+                if d not in DOF_INDEX:
+                    ck.fail(f"{entry}.springs", f"unknown DOF {d!r}; use {', '.join(DOF_NAMES)}")
+                springs[k, DOF_INDEX[d]] += ck.number(val, f"{entry}.springs.{d}", positive=True)
+        if len(rl_s_arr) and (fixed[rl_s_arr].any() or springs[rl_s_arr].any()):
+            bad = rl_s_arr[np.flatnonzero(fixed[rl_s_arr].any(axis=1) | (springs[rl_s_arr] != 0).any(axis=1))[0]]
+            ck.fail("supports", f"node {int(node_ids[bad])} is a rigid-link slave and cannot be supported: "
+                                "support its master instead")
+        return fixed, springs
+
+    def nodal_masses(self) -> np.ndarray:
+        """(N, 6): translational masses and rotary inertias added at nodes."""
+        ck, data, node_ref, n = self.ck, self.data, self.node_ref, len(self.node_ids)
+        nodal_mass = np.zeros((n, 6))
+        for i, nm in enumerate(data.get("nodal_masses") or []):
+            entry = f"nodal_masses[{i}]"
+            ck.unknown_keys(nm, {"node", "mass", "inertia"}, entry)
+            k = node_ref(ck.require(nm, "node", entry), f"{entry}.node")
+            mass = nm.get("mass", 0.0)
+            if isinstance(mass, list):
+                nodal_mass[k, :3] += [ck.number(v, f"{entry}.mass[{j}]", nonnegative=True) for j, v in enumerate(mass)]
+                if len(mass) != 3:
+                    ck.fail(f"{entry}.mass", f"expected a number or 3 numbers, got {mass!r}")
+            else:
+                nodal_mass[k, :3] += ck.number(mass, f"{entry}.mass", nonnegative=True)
+            inertia = nm.get("inertia", [0.0, 0.0, 0.0])
+            nodal_mass[k, 3:] += [ck.number(v, f"{entry}.inertia[{j}]", nonnegative=True)
+                                  for j, v in enumerate(ck.vector(inertia, f"{entry}.inertia", 3))]
+        return nodal_mass
+
+    def load_cases(self) -> dict:
+        ck, data, node_ref, n = self.ck, self.data, self.node_ref, len(self.node_ids)
+        load_cases = {}
+        for lname, lc in (data.get("load_cases") or {}).items():
+            entry = f"load_cases.{lname}"
+            ck.unknown_keys(lc, {"gravity", "nodal"}, entry)
+            grav = ck.number(lc.get("gravity", 0.0), f"{entry}.gravity")
+            nodal = np.zeros((n, 6))
+            for j, nl in enumerate(lc.get("nodal") or []):
+                e2 = f"{entry}.nodal[{j}]"
+                ck.unknown_keys(nl, {"node", "force", "moment"}, e2)
+                k = node_ref(ck.require(nl, "node", e2), f"{e2}.node")
+                nodal[k, :3] += ck.vector(nl.get("force", [0.0, 0.0, 0.0]), f"{e2}.force", 3)
+                nodal[k, 3:] += ck.vector(nl.get("moment", [0.0, 0.0, 0.0]), f"{e2}.moment", 3)
+            load_cases[lname] = LoadCase(lname, grav, nodal)
+        return load_cases
+
+    def initial_state(self):
+        """(N, 6) displacements of the saved state, or None."""
+        ck, data, node_ref, n = self.ck, self.data, self.node_ref, len(self.node_ids)
+        init = None
+        if "initial_state" in data:
+            entry = "initial_state"
+            ck.unknown_keys(data[entry], {"displacements"}, entry)
+            init = np.zeros((n, 6))
+            for j, dv in enumerate(data[entry].get("displacements") or []):
+                e2 = f"{entry}.displacements[{j}]"
+                ck.unknown_keys(dv, {"node", "u"}, e2)
+                k = node_ref(ck.require(dv, "node", e2), f"{e2}.node")
+                init[k] = ck.vector(ck.require(dv, "u", e2), f"{e2}.u", 6)
+        return init
 
 
 def _check_unique(ck: Checker, ids: np.ndarray, what: str):
