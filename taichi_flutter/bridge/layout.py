@@ -50,102 +50,136 @@ class BridgeLayout:
 
 
 def make_layout(p: BridgeParams) -> BridgeLayout:
-    L = p.main_span
-    xT = (-L / 2.0, L / 2.0)
-    xA = (-L / 2.0 - p.side_spans[0], L / 2.0 + p.side_spans[1])
-    coords: list = []
-    kind: list = []
+    """Nodes and elements of the bridge at its design geometry (cables on their chords: the form finder
+    sets their profile)."""
+    return _LayoutBuilder(p).build()
 
-    def node(x, y, z, k):
-        coords.append((float(x), float(y), float(z)))
-        kind.append(k)
-        return len(coords) - 1
 
-    def z_girder(x):
+class _LayoutBuilder:
+    """Builds a :class:`BridgeLayout` part by part, in a fixed node order: girder spine, towers, then per
+    cable its saddles, anchorages, cable nodes and hanger anchor points."""
+
+    def __init__(self, p: BridgeParams):
+        self.p = p
+        L = p.main_span
+        self.xT = (-L / 2.0, L / 2.0)  # towers
+        self.xA = (-L / 2.0 - p.side_spans[0], L / 2.0 + p.side_spans[1])  # anchorages
+        self.coords: list = []
+        self.kind: list = []
+        self.beams: list = []
+        self.trusses: list = []
+        self.links: dict = {}
+        self.fixed: dict = {}
+        self.springs: dict = {}
+        self.saddles: dict = {}
+        self.tower_nodes: list = []
+        self.leg_tops: dict = {}
+        self.cable_paths, self.cable_seg, self.cable_span = [], [], []
+
+    def node(self, x, y, z, k) -> int:
+        self.coords.append((float(x), float(y), float(z)))
+        self.kind.append(k)
+        return len(self.coords) - 1
+
+    def z_girder(self, x) -> float:
+        p, L = self.p, self.p.main_span
         if abs(x) <= L / 2:
             return p.deck_elevation + p.camber * (1.0 - (2.0 * x / L) ** 2)
         return p.deck_elevation
 
-    # --- hanger stations and girder spine --------------------------------------------------------
-    s, e = p.hanger_spacing, p.end_panel
+    def build(self) -> BridgeLayout:
+        self.girder()
+        self.towers()
+        for ci, c in enumerate(self.p.cables):
+            self.cable(ci, c)
+        self.bearings()
+        return BridgeLayout(params=self.p, coords=np.array(self.coords), kind=self.kind, deck=self.deck,
+                            deck_support=self.deck_support, stations=self.stations, cable_paths=self.cable_paths,
+                            cable_seg=self.cable_seg, cable_span=self.cable_span, beams=self.beams,
+                            trusses=self.trusses, links=self.links, fixed=self.fixed, springs=self.springs,
+                            tower_nodes=np.array(self.tower_nodes), leg_tops=self.leg_tops, saddles=self.saddles,
+                            groups=self.groups())
 
-    def span_stations(a, b):
-        n = int(round((b - a - 2 * e) / s))
-        return [a + e + (b - a - 2 * e) * k / n for k in range(n + 1)]
+    def girder(self):
+        """Hanger stations (whole panels between the end panels of each hung span) and the girder spine
+        (``elements_per_panel`` beams per panel), its bearings."""
+        p, xT, xA, node = self.p, self.xT, self.xA, self.node
+        s, e = p.hanger_spacing, p.end_panel
 
-    st_x = span_stations(xT[0], xT[1])
-    if p.girder_layout == "continuous":
-        girder_ends = (xA[0], xA[1])
-        st_x = span_stations(xA[0], xT[0]) + st_x + span_stations(xT[1], xA[1])
-        support_x = [xA[0], xT[0], xT[1], xA[1]]
-    else:
-        girder_ends = xT
-        support_x = [xT[0], xT[1]]
-    key_x = sorted(set([round(v, 9) for v in st_x + support_x]))
-    spine_x = []
-    for a, b in zip(key_x[:-1], key_x[1:]):
-        for k in range(p.elements_per_panel):
-            spine_x.append(a + (b - a) * k / p.elements_per_panel)
-    spine_x.append(key_x[-1])
-    deck = np.array([node(x, 0.0, z_girder(x), "deck") for x in spine_x])
-    spine_at = {round(x, 6): int(i) for x, i in zip(spine_x, deck)}
-    beams = [(int(deck[k]), int(deck[k + 1]), "girder", (0.0, 0.0, 1.0)) for k in range(len(deck) - 1)]
-    deck_support = np.array([spine_at[round(x, 6)] for x in support_x])
+        def span_stations(a, b):
+            n = int(round((b - a - 2 * e) / s))
+            return [a + e + (b - a - 2 * e) * k / n for k in range(n + 1)]
 
-    # --- towers ----------------------------------------------------------------------------------
-    tower_nodes = []
-    leg_tops: dict = {}
-    z_levels = sorted(set([p.tower_base, p.tower_top, *p.cross_beam_elevations]))
-    zs = [z_levels[0]]
-    for a, b in zip(z_levels[:-1], z_levels[1:]):
-        n = max(1, int(math.ceil((b - a) / p.tower_element_length - 1e-9)))
-        zs += [a + (b - a) * k / n for k in range(1, n + 1)]
-    fixed: dict = {}
-    springs: dict = {}
-    for t, x in enumerate(xT):
-        leg_nodes = {}
-        for sgn in (-1, 1):
-            ids = [node(x, sgn * p.leg_y, z, "tower") for z in zs]
-            tower_nodes += ids
-            leg_nodes[sgn] = dict(zip([round(z, 6) for z in zs], ids))
-            for a, b in zip(ids[:-1], ids[1:]):
-                beams.append((a, b, "tower_leg", (1.0, 0.0, 0.0)))
-            fixed[ids[0]] = ["ux", "uy", "uz", "rx", "ry", "rz"]
-            leg_tops[(t, sgn)] = ids[-1]
-        for zc in p.cross_beam_elevations:
-            a, b = leg_nodes[-1][round(zc, 6)], leg_nodes[1][round(zc, 6)]
-            chain = [a]
-            for k in range(1, p.cross_beam_elements):
-                yk = -p.leg_y + 2 * p.leg_y * k / p.cross_beam_elements
-                chain.append(node(x, yk, zc, "tower"))
-                tower_nodes.append(chain[-1])
-            chain.append(b)
-            for n1, n2 in zip(chain[:-1], chain[1:]):
-                beams.append((n1, n2, "cross_beam", (0.0, 0.0, 1.0)))
+        st_x = span_stations(xT[0], xT[1])
+        if p.girder_layout == "continuous":
+            st_x = span_stations(xA[0], xT[0]) + st_x + span_stations(xT[1], xA[1])
+            support_x = [xA[0], xT[0], xT[1], xA[1]]
+        else:
+            support_x = [xT[0], xT[1]]
+        key_x = sorted(set([round(v, 9) for v in st_x + support_x]))
+        spine_x = []
+        for a, b in zip(key_x[:-1], key_x[1:]):
+            for k in range(p.elements_per_panel):
+                spine_x.append(a + (b - a) * k / p.elements_per_panel)
+        spine_x.append(key_x[-1])
+        deck = np.array([node(x, 0.0, self.z_girder(x), "deck") for x in spine_x])
+        spine_at = {round(x, 6): int(i) for x, i in zip(spine_x, deck)}
+        self.beams += [(int(deck[k]), int(deck[k + 1]), "girder", (0.0, 0.0, 1.0)) for k in range(len(deck) - 1)]
+        self.deck = deck
+        self.deck_support = np.array([spine_at[round(x, 6)] for x in support_x])
+        self.st_x = st_x
+        self.stations = [{"x": x, "spine": spine_at[round(x, 6)], "anchors": [], "cable_nodes": [], "hangers": []}
+                         for x in st_x]
 
-    # --- cables, saddles, hangers ----------------------------------------------------------------
-    links: dict = {}
-    saddles: dict = {}
-    trusses: list = []
-    cable_paths, cable_seg, cable_span = [], [], []
-    stations = [{"x": x, "spine": spine_at[round(x, 6)], "anchors": [], "cable_nodes": [], "hangers": []}
-                for x in st_x]
-    z_saddle = p.tower_top + p.saddle_height
-    for ci, c in enumerate(p.cables):
+    def towers(self):
+        """Two legs per tower (clamped at the base), split at the cross-beam elevations, and the cross
+        beams."""
+        p, node = self.p, self.node
+        z_levels = sorted(set([p.tower_base, p.tower_top, *p.cross_beam_elevations]))
+        zs = [z_levels[0]]
+        for a, b in zip(z_levels[:-1], z_levels[1:]):
+            n = max(1, int(math.ceil((b - a) / p.tower_element_length - 1e-9)))
+            zs += [a + (b - a) * k / n for k in range(1, n + 1)]
+        for t, x in enumerate(self.xT):
+            leg_nodes = {}
+            for sgn in (-1, 1):
+                ids = [node(x, sgn * p.leg_y, z, "tower") for z in zs]
+                self.tower_nodes += ids
+                leg_nodes[sgn] = dict(zip([round(z, 6) for z in zs], ids))
+                for a, b in zip(ids[:-1], ids[1:]):
+                    self.beams.append((a, b, "tower_leg", (1.0, 0.0, 0.0)))
+                self.fixed[ids[0]] = ["ux", "uy", "uz", "rx", "ry", "rz"]
+                self.leg_tops[(t, sgn)] = ids[-1]
+            for zc in p.cross_beam_elevations:
+                a, b = leg_nodes[-1][round(zc, 6)], leg_nodes[1][round(zc, 6)]
+                chain = [a]
+                for k in range(1, p.cross_beam_elements):
+                    yk = -p.leg_y + 2 * p.leg_y * k / p.cross_beam_elements
+                    chain.append(node(x, yk, zc, "tower"))
+                    self.tower_nodes.append(chain[-1])
+                chain.append(b)
+                for n1, n2 in zip(chain[:-1], chain[1:]):
+                    self.beams.append((n1, n2, "cross_beam", (0.0, 0.0, 1.0)))
+
+    def cable(self, ci, c):
+        """Cable ``ci``: saddles, anchorages, nodes of the side and main spans on their chords (1 m below:
+        a first guess), its segments, and a hanger at every station."""
+        p, xT, xA, node, st_x = self.p, self.xT, self.xA, self.node, self.st_x
         sgn = 1 if c.y > 0 else -1
+        z_saddle = p.tower_top + p.saddle_height
         sad = []
         for t, x in enumerate(xT):
             if p.saddle == "shared":
-                nid = leg_tops[(t, sgn)]
+                nid = self.leg_tops[(t, sgn)]
             else:
                 nid = node(x, c.y, z_saddle, "saddle")
-                links.setdefault(leg_tops[(t, sgn)], []).append(nid)
-            saddles[(t, ci)] = nid
+                self.links.setdefault(self.leg_tops[(t, sgn)], []).append(nid)
+            self.saddles[(t, ci)] = nid
             sad.append(nid)
         anch = [node(xA[k], c.y, p.anchorage_elevation[k], "anchorage") for k in (0, 1)]
         for a in anch:
-            fixed[a] = ["ux", "uy", "uz", "rx", "ry", "rz"]
-        # chord (straight line) elevation as a first guess; the form finder sets the real profile
+            self.fixed[a] = ["ux", "uy", "uz", "rx", "ry", "rz"]
+
         def chord(x0, z0, x1, z1, x):
             return z0 + (z1 - z0) * (x - x0) / (x1 - x0)
 
@@ -155,7 +189,6 @@ def make_layout(p: BridgeParams) -> BridgeLayout:
         main_st = [x for x in st_x if xT[0] < x < xT[1]]
         path = [anch[0]]
         span_tags = []
-        # left side span
         if p.girder_layout == "continuous":
             xs_left = [x for x in st_x if x < xT[0]]
         else:
@@ -177,44 +210,43 @@ def make_layout(p: BridgeParams) -> BridgeLayout:
         path.append(anch[1])
         segs = []
         for a, b in zip(path[:-1], path[1:]):
-            trusses.append({"nodes": (a, b), "A": c.A, "E": c.E, "m": c.mass_per_length, "kind": "cable",
-                            "cable": ci})
-            segs.append(len(trusses) - 1)
-        cable_paths.append(np.array(path))
-        cable_seg.append(np.array(segs))
-        cable_span.append(np.array(span_tags))
-        # hangers at every station
-        node_at_x = {round(coords[n][0], 6): n for n in path}
-        for stn in stations:
+            self.trusses.append({"nodes": (a, b), "A": c.A, "E": c.E, "m": c.mass_per_length, "kind": "cable",
+                                 "cable": ci})
+            segs.append(len(self.trusses) - 1)
+        self.cable_paths.append(np.array(path))
+        self.cable_seg.append(np.array(segs))
+        self.cable_span.append(np.array(span_tags))
+        node_at_x = {round(self.coords[n][0], 6): n for n in path}
+        for stn in self.stations:
             cn = node_at_x[round(stn["x"], 6)]
-            an = node(stn["x"], c.y, z_girder(stn["x"]) + p.anchor_offset_z, "anchor")
-            links.setdefault(stn["spine"], []).append(an)
-            trusses.append({"nodes": (cn, an), "A": p.hanger_A, "E": p.hanger_E, "m": p.hanger_mass_per_length,
-                            "kind": "hanger", "cable": ci})
+            an = node(stn["x"], c.y, self.z_girder(stn["x"]) + p.anchor_offset_z, "anchor")
+            self.links.setdefault(stn["spine"], []).append(an)
+            self.trusses.append({"nodes": (cn, an), "A": p.hanger_A, "E": p.hanger_E, "m": p.hanger_mass_per_length,
+                                 "kind": "hanger", "cable": ci})
             stn["anchors"].append(an)
             stn["cable_nodes"].append(cn)
-            stn["hangers"].append(len(trusses) - 1)
+            stn["hangers"].append(len(self.trusses) - 1)
 
-    # --- bearings --------------------------------------------------------------------------------
-    b = p.bearings
-    for n in deck_support:
-        dofs = [d for d, on in (("uz", b["vertical"]), ("uy", b["lateral"]), ("rx", b["torsional"])) if on]
-        if b["longitudinal"] == "restrained":
-            dofs.append("ux")
-        elif isinstance(b["longitudinal"], (int, float)):
-            springs[int(n)] = {"ux": float(b["longitudinal"])}
-        if dofs:
-            fixed[int(n)] = dofs
+    def bearings(self):
+        """Supports of the girder at its bearings ([bearings]: fixed DOFs, longitudinal spring)."""
+        b = self.p.bearings
+        for n in self.deck_support:
+            dofs = [d for d, on in (("uz", b["vertical"]), ("uy", b["lateral"]), ("rx", b["torsional"])) if on]
+            if b["longitudinal"] == "restrained":
+                dofs.append("ux")
+            elif isinstance(b["longitudinal"], (int, float)):
+                self.springs[int(n)] = {"ux": float(b["longitudinal"])}
+            if dofs:
+                self.fixed[int(n)] = dofs
 
-    coords_arr = np.array(coords)
-    groups = {"deck": [int(i) for i in deck]}
-    for ci, c in enumerate(p.cables):
-        groups[f"cable_{ci + 1}"] = [int(i) for i in cable_paths[ci]]
-    groups["towers"] = [int(i) for i in tower_nodes] + sorted(
-        {int(v) for (t, ci), v in saddles.items()} - set(int(i) for i in tower_nodes))
-    groups["hanger_anchors"] = [int(a) for stn in stations for a in stn["anchors"]]
-    return BridgeLayout(p, coords_arr, kind, deck, deck_support, stations, cable_paths, cable_seg, cable_span,
-                        beams, trusses, links, fixed, springs, np.array(tower_nodes), leg_tops, saddles, groups)
+    def groups(self) -> dict:
+        groups = {"deck": [int(i) for i in self.deck]}
+        for ci in range(len(self.p.cables)):
+            groups[f"cable_{ci + 1}"] = [int(i) for i in self.cable_paths[ci]]
+        groups["towers"] = [int(i) for i in self.tower_nodes] + sorted(
+            {int(v) for v in self.saddles.values()} - set(int(i) for i in self.tower_nodes))
+        groups["hanger_anchors"] = [int(a) for stn in self.stations for a in stn["anchors"]]
+        return groups
 
 
 # ------------------------------------------------------------------------------------------------------
