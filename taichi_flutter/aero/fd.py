@@ -277,6 +277,21 @@ def read_fd_csv(path, *, extrapolate: bool = False) -> FDTable:
     text = path.read_text().splitlines()
     comments = [(i + 1, ln) for i, ln in enumerate(text) if ln.lstrip().startswith("#")]
     data = [(i + 1, ln) for i, ln in enumerate(text) if ln.strip() and not ln.lstrip().startswith("#")]
+    meta, conv = _read_metadata(path, comments)
+    if not data:
+        raise FDDataError(f"{path}: no data rows")
+    cols = _read_columns(path, *data[0], meta)
+    rows = _read_rows(path, data[1:], cols.names)
+    levels = _levels(path, rows, cols, conv)
+    return FDTable(levels=levels, B=meta["B"], convention=conv, amplitude_dof=cols.amplitude_dof,
+                   available=tuple(n for n in cv.FD_NAMES if n in cols.fds),
+                   meta={k: v for k, v in meta.items() if k not in ("B", "convention")},
+                   source_path=str(path), extrapolate=extrapolate)
+
+
+def _read_metadata(path: Path, comments):
+    """The ``# key: value`` header merged with the side file ``<name>.toml`` (a key in both must agree),
+    numbers parsed; B (> 0) and the convention required. Returns (metadata, FD convention)."""
     meta_raw = _parse_header(path, comments)
     side = path.with_suffix(".toml")
     if side.is_file():
@@ -313,9 +328,23 @@ def read_fd_csv(path, *, extrapolate: bool = False) -> FDTable:
         conv = cv.fd_convention(meta["convention"])
     except ValueError as exc:
         raise FDDataError(f"{path}: header convention: {exc}") from None
-    if not data:
-        raise FDDataError(f"{path}: no data rows")
-    header_line, header = data[0]
+    return meta, conv
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """The header row of an FD file: its column names and what each is."""
+
+    names: list
+    frequency: str  # the reduced-frequency column (cv.REDUCED_FREQUENCY_COLUMNS)
+    amplitude: str | None  # amplitude_deg / amplitude_m, or None for one amplitude-independent level
+    fds: list  # the FD columns
+    amplitude_dof: str  # "alpha" or "h"
+
+
+def _read_columns(path: Path, header_line: int, header: str, meta: dict) -> _Columns:
+    """Check the header row: one reduced-frequency column, at most one amplitude column, FD columns, no
+    unknown or repeated names; the amplitude's DOF agrees with the header's amplitude_dof."""
     columns = [c.strip().replace("*", "") for c in next(csv.reader([header]))]
     freq_cols = [c for c in columns if c in cv.REDUCED_FREQUENCY_COLUMNS]
     if len(freq_cols) != 1:
@@ -341,8 +370,14 @@ def read_fd_csv(path, *, extrapolate: bool = False) -> FDTable:
                           f"{amp_cols[0]!r}")
     if amp_dof not in ("alpha", "h"):
         raise FDDataError(f"{path}: header amplitude_dof: {amp_dof!r}; use alpha or h")
+    return _Columns(names=columns, frequency=freq_cols[0], amplitude=amp_cols[0] if amp_cols else None,
+                    fds=fd_cols, amplitude_dof=amp_dof)
+
+
+def _read_rows(path: Path, data, columns) -> list:
+    """[(line number, {column: value})] of the data rows: every value a finite number."""
     rows = []
-    for lineno, line in data[1:]:
+    for lineno, line in data:
         cells = next(csv.reader([line]))
         if len(cells) != len(columns):
             raise FDDataError(f"{path}: line {lineno}: {len(cells)} values for {len(columns)} columns")
@@ -358,7 +393,14 @@ def read_fd_csv(path, *, extrapolate: bool = False) -> FDTable:
         rows.append((lineno, vals))
     if not rows:
         raise FDDataError(f"{path}: header row but no data rows")
-    fcol = freq_cols[0]
+    return rows
+
+
+def _levels(path: Path, rows, cols: _Columns, conv) -> list:
+    """One FDLevel per amplitude (ascending), its reduced velocities strictly monotone in the file and
+    sorted ascending, the FDs converted to the canonical convention."""
+    fcol, fd_cols, amp_dof = cols.frequency, cols.fds, cols.amplitude_dof
+    amp_cols = [cols.amplitude] if cols.amplitude else []
     groups: dict = {}
     for lineno, vals in rows:
         if vals[fcol] <= 0:
@@ -387,11 +429,9 @@ def read_fd_csv(path, *, extrapolate: bool = False) -> FDTable:
         order = np.argsort(Vr)
         raw = {c: np.array([v[c] for _, v in grp])[order] for c in fd_cols}
         amp_si = None if amp is None else (np.deg2rad(amp) if amp_dof == "alpha" else amp)
-        levels.append(FDLevel(amp_si, Vr[order], cv.convert_fds(raw, conv, cv.CANONICAL_FD_CONVENTION)))
-    return FDTable(levels=levels, B=meta["B"], convention=conv, amplitude_dof=amp_dof,
-                   available=tuple(n for n in cv.FD_NAMES if n in fd_cols),
-                   meta={k: v for k, v in meta.items() if k not in ("B", "convention")},
-                   source_path=str(path), extrapolate=extrapolate)
+        levels.append(FDLevel(amplitude=amp_si, Vr=Vr[order],
+                              fds=cv.convert_fds(raw, conv, cv.CANONICAL_FD_CONVENTION)))
+    return levels
 
 
 def write_fd_csv(path, table: FDTable, *, convention: str = "B-down", column: str = "Vr",
