@@ -202,8 +202,8 @@ class FDTable:
         if len(amps) == 1:
             return [(self.levels[0], 1.0)]
         k = int(np.clip(np.searchsorted(amps, a, side="right") - 1, 0, len(amps) - 2))
-        g1 = (a - amps[k]) / (amps[k + 1] - amps[k])  # Eq. 33
-        return [(self.levels[k], 1.0 - g1), (self.levels[k + 1], g1)]
+        upper_weight = (a - amps[k]) / (amps[k + 1] - amps[k])  # Eq. 33
+        return [(self.levels[k], 1.0 - upper_weight), (self.levels[k + 1], upper_weight)]
 
     def _amp_text(self, a):
         return f"{np.rad2deg(a):.4g} deg" if self.amplitude_dof == "alpha" else f"{a:.4g} m"

@@ -44,12 +44,13 @@ def default_dt(section: Section, steps_per_period: int = 200) -> float:
 
 
 def _section_arrays(section):
+    """(M, C, K) and the elastic axis aft of mid-chord, a b (m)."""
     M, C, K = section.structural_matrices()
     return M, C, K, section.a * section.b
 
 
 def _simulate_numpy(section, td, speeds, nsteps, dt, alpha0, h0, smoothing, frozen, record_every):
-    M, C, K, ab = _section_arrays(section)
+    M, C, K, ea_offset = _section_arrays(section)
     T = section.aero_transform()
     Cn = len(speeds)
     U = np.asarray(speeds, dtype=float)
@@ -101,7 +102,7 @@ def _simulate_taichi(section, td, speeds, nsteps, dt, alpha0, h0, smoothing, fro
     rf = _kernel_cache[key][1]
     Cn = len(speeds)
     nrec = nsteps // record_every
-    M, C, K, ab = _section_arrays(section)
+    M, C, K, ea_offset = _section_arrays(section)
     # fields are template arguments of the kernel: reuse them for equal sizes so that it compiles once
     fkey = (key, Cn, nrec)
     if fkey not in _field_cache:
@@ -121,7 +122,7 @@ def _simulate_taichi(section, td, speeds, nsteps, dt, alpha0, h0, smoothing, fro
     Cs = ti.Matrix(C.tolist(), ti.f64)
     Ks = ti.Matrix(K.tolist(), ti.f64)
     use_frozen = 0 if frozen is None else 1
-    _run_kernel(rf, phi, trk, Uf, frz, out, cnt, Ms, Cs, Ks, ab, section.B, section.rho, dt, nsteps,
+    _run_kernel(rf, phi, trk, Uf, frz, out, cnt, Ms, Cs, Ks, ea_offset, section.B, section.rho, dt, nsteps,
                 record_every, h0, alpha0, smoothing, use_frozen)
     o = out.to_numpy()
     c = cnt.to_numpy()
@@ -136,10 +137,10 @@ def _build_kernel():
     @ti.kernel
     def run(rf: ti.template(), phi: ti.template(), trk: ti.template(), Uf: ti.template(), frz: ti.template(),
             out: ti.template(), cnt: ti.template(), Ms: ti.types.matrix(2, 2, ti.f64),
-            Cs: ti.types.matrix(2, 2, ti.f64), Ks: ti.types.matrix(2, 2, ti.f64), ab: ti.f64, B: ti.f64,
+            Cs: ti.types.matrix(2, 2, ti.f64), Ks: ti.types.matrix(2, 2, ti.f64), ea_offset: ti.f64, B: ti.f64,
             rho: ti.f64, dt: ti.f64, nsteps: ti.i32, record_every: ti.i32, h0: ti.f64, alpha0: ti.f64,
             w: ti.f64, use_frozen: ti.i32):
-        T = ti.Matrix([[1.0, ab], [0.0, 0.0], [0.0, 1.0]], ti.f64)
+        T = ti.Matrix([[1.0, ea_offset], [0.0, 0.0], [0.0, 1.0]], ti.f64)
         for c in range(Uf.shape[0]):
             U = Uf[c]
             q = ti.Vector([h0, alpha0], ti.f64)
