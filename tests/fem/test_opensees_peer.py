@@ -47,7 +47,10 @@ def cable_supported_cantilever(tip_load=0.0, rigid_arms=True):
 
 
 def test_first_10_frequencies_match_opensees():
-    """About the prestressed equilibrium (no external load): first 10 frequencies within 0.5 %."""
+    """About the prestressed equilibrium (no external load): first 10 frequencies within 0.5 % (the bound
+    asked of a peer with another corotational formulation; measured 1.1e-8: at this small-strain state
+    the two tangents agree to the equilibrium solves' tolerances). No round-off growth is involved, so the
+    bound holds on any CPU."""
     model = cable_supported_cantilever()
     system = StructuralSystem(model)
     eq = solve_static(system, "prestress", n_steps=1)
