@@ -161,7 +161,7 @@ def lco_amplitude(t, x, tau, skip_cycles=2):
 
 def test_lco_implicit_converges_to_explicit():
     """Self-excited forces (RF model of models/aero/truss_girder_synthetic_rf.toml, tracker live) on the
-    uniform deck of tests/frequency/decks.py (20 elements, rotary inertia 1e6 kg m^2/m, linear geometry) at
+    uniform deck of tests/helpers/decks.py (20 elements, rotary inertia 1e6 kg m^2/m, linear geometry) at
     1.45 U_c (U_c ~ 22.4 m/s): both integrators start in the frequency domain's flutter-branch mode at the
     full-mode LCO (9.61 deg at mid-span, 0.146 Hz), with its steady lag states and the tracker at the
     mode's node amplitudes, and run 240 s (~3 attraction times tau = 1/(omega A dxi/dA) = 81 s of the
