@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from taichi_flutter.errors import UserError
+
 #: simulated time per case of --quick (s): the harmonic components need 5 trimmed cycles at each end plus
 #: the stable window (paper_1650m: 0.18 Hz, 100 s = 18 cycles)
 QUICK_DURATION = 100.0
@@ -74,7 +76,6 @@ def register(sub):
 
 
 def run(args) -> int:
-    from taichi_flutter.errors import UserError
     from taichi_flutter.commands._common import parse_range
     from taichi_flutter.runs.dask_executor import DaskExecutor
     from taichi_flutter.study.batches import BatchesFailed

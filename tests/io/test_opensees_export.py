@@ -1,8 +1,10 @@
 """OpenSeesPy peer model (taichi_flutter.io.opensees) against closed forms; independent of our solvers.
 
 Oracles: Euler-Bernoulli cantilever (beta_1 L = 1.8751040687), uniform-shaft torsion, taut string and
-Mattiasson's elastica (all from /work/shared/REFERENCES.md or textbooks, as stated per test).
+Mattiasson's elastica (all from docs/references.md or textbooks, as stated per test).
 """
+
+import time
 
 import numpy as np
 import pytest
@@ -106,7 +108,7 @@ def test_nodal_masses_override_matches_element_lumping():
 
 # --- (2) taut prestressed cable ------------------------------------------------------------------------
 def test_taut_cable_first_frequency():
-    """corotTruss cable, prestress H via unstressed length: f1 = (1/2L) sqrt(H/m) (REFERENCES.md: taut string).
+    """corotTruss cable, prestress H via unstressed length: f1 = (1/2L) sqrt(H/m) (docs/references.md: taut string).
 
     Within 1 % (lumped string on 20 elements: -0.10 %); both transverse planes; the tension in every
     element equals EA (L - L_u)/L_u exactly (the InitStrainMaterial mapping).
@@ -161,7 +163,7 @@ def test_tension_only_truss_carries_no_compression():
 # --- (3) large deflection: Mattiasson ------------------------------------------------------------------
 def test_mattiasson_cantilever_tip_load():
     """20 Corotational beams, dead tip load alpha = P L^2/EI = 2: w/L = 0.49346, u/L = 0.16064
-    (Mattiasson 1981, REFERENCES.md); within 1 % (inextensible: EA L^2/EI = 1e6)."""
+    (Mattiasson 1981, docs/references.md); within 1 % (inextensible: EA L^2/EI = 1e6)."""
     L, EI = 1.0, 1.0e3
     P = 2.0 * EI / L**2
     model = _cantilever(20, L, section={"A": 100.0, "Iy": EI / E, "Iz": EI / E, "J": EI / G},
@@ -286,6 +288,9 @@ def test_build_is_deterministic_and_quiet(capfd):
     f2 = tos.eigen_frequencies(model, 4)
     assert np.array_equal(f1, f2)
     out, err = capfd.readouterr()
-    assert out == "" and "OpenSees" not in out
-    _, seconds = tos.timed(tos.eigen_frequencies, model, 4, repeat=2)
-    assert seconds > 0
+    assert out == "" and err == ""  # OpenSees' messages go to its log file (quiet=True), not to the terminal
+    f3, _ = tos.timed(tos.eigen_frequencies, model, 4, repeat=2)
+    assert np.array_equal(f3, f1)  # the result of the last run
+    t0 = time.perf_counter()
+    _, best = tos.timed(time.sleep, 0.02, repeat=3)
+    assert 0.02 <= best <= (time.perf_counter() - t0) / 3  # the best of 3 runs, each >= 0.02 s

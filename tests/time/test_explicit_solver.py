@@ -2,12 +2,10 @@
 references and tolerances (each test's docstring). Small models, a few seconds each (compile included)."""
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from taichi_flutter.conventions import GRAVITY
 from taichi_flutter.fem.modal import modal_analysis
 from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.static import solve_static
@@ -16,24 +14,8 @@ from taichi_flutter.model.model_builder import ModelBuilder
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 from taichi_flutter.time.explicit_plugins import ConstantNodalForce
 from taichi_flutter.time.explicit_stability import SAFETY, power_iteration_omega_max
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def cantilever(n=20, force=0.0):
-    """Cantilever along +x (L = 1, EI = 1, A = 1e5 I: practically inextensible), dead tip load along z."""
-    b = ModelBuilder("cantilever")
-    E = 1.0e4
-    inertia = 1.0 / E
-    b.material("m", E=E, G=E / 2.6, density=1.0)
-    b.section("s", A=1e5 * inertia, Iy=inertia, Iz=inertia, J=2 * inertia, material="m")
-    ids = [b.node(i / n, 0.0, 0.0) for i in range(n + 1)]
-    for i in range(n):
-        b.beam(ids[i], ids[i + 1], "s")
-    b.fix(ids[0])
-    b.load_case("tip", nodal=[{"node": ids[-1], "force": [0.0, 0.0, force]}])
-    return b.build()
-
+from tests.helpers.models import unit_cantilever
+from tests.helpers.paths import SMALL_MODEL
 
 def cable_beam():
     """A prestressed cable-beam: a 60 m steel girder (6 elements) on two pinned ends, hung from a sagging
@@ -77,8 +59,8 @@ def cable_model():
 def test_mattiasson_dynamic_relaxation():
     """Large-deformation dynamic relaxation (mass-proportional damping near critical for mode 1) under
     the dead tip load alpha = P L^2/EI = 5 reaches Mattiasson's (1981) tip w/L = 0.71379, u/L = 0.38763
-    (REFERENCES.md) within 0.5 % (20 elements, as the static test)."""
-    model = cantilever(20, force=-5.0)
+    (docs/references.md) within 0.5 % (20 elements, as the static test)."""
+    model = unit_cantilever(20, tip_force=-5.0)
     system = StructuralSystem(model)
     w1 = modal_analysis(system, 1).omega[0]
     solver = ExplicitSolver(system, 1, "large-deformation", load_case="tip", rayleigh=(2.0 * w1, 0.0))
@@ -103,13 +85,12 @@ def test_saved_equilibrium_does_not_drift(cable_model):
         assert drift < 1e-6, (geometry, drift)
 
 
-@pytest.mark.skipif(not (ROOT / "models/small_suspension/model.toml").exists(), reason="no small_suspension model")
 def test_small_suspension_does_not_drift():
     """models/small_suspension at its saved equilibrium: deck drift < 1e-6 m over 1e4 steps (large
     deformation)."""
     from taichi_flutter.model.toml_io import load_model
 
-    model = load_model(ROOT / "models/small_suspension/model.toml")
+    model = load_model(SMALL_MODEL)
     solver = ExplicitSolver(model, 1, "large-deformation", load_case="dead",
                             recorders=[Recorder(model.groups["deck"], ("uy", "uz"), every=500)])
     res = solver.run(10_000, "auto")
@@ -123,13 +104,25 @@ def test_small_suspension_does_not_drift():
 
 
 def test_case_alone_equals_case_in_batch(cable_model):
-    """Case i run alone equals case i inside a batch of 16 (per-case damping and perturbation amplitudes)
-    to 1e-12 relative (same 8-lane code: lanes do not mix; measured 0). The default single-case path
-    (1 lane, scalar code) is differently contracted arithmetic (LLVM targets the host CPU, so FMA use differs
-    by machine): its round-off, grown over 2000 large-deformation steps, was 2e-12 of the response on the dev
-    machine and 1.06e-10 on the CI machine; it is held to 1e-8, still orders below any discretisation
-    error (halving dt changes this response by 6e-4 of its amplitude)."""
+    """Case i run alone equals case i inside a batch of 16 (per-case damping and perturbation amplitudes).
+
+    Alone on 8 lanes: the same 8-lane code on the same lanes as the batch (lanes do not mix), so equal to
+    round-off of nothing; held to 1e-12 relative (measured 0, bitwise).
+
+    The default single-case path (1 lane, scalar code) is different arithmetic: LLVM targets the host CPU,
+    so FMA contraction and vector width differ from the 8-lane code and by machine. Its tolerance is
+    derived from this run's sensitivity to round-off, measured here: the same alone run with the
+    perturbation amplitude changed by one ulp gives ``s1`` (relative to the response; 3.6e-11 on an AVX-512
+    Xeon, an amplification of 1.6e5 over 2000 steps of
+    this nonlinear cable-beam response). One step of the two codes differs by about c = 10 ulps of the state (the
+    update's two multiply-adds plus the force's difference, scaled by (omega dt)^2 <= 1 at half the
+    critical step). Differences made at different steps do not align (the measured difference is a few
+    times ``s1``, far below ``n c s1``), so they add as a random walk: ``sqrt(n) c s1`` (1.6e-8 with the
+    value above). Measured: 2e-12 (development machine), 1.06e-10 (CI machine), 2.9e-10 (AVX-512 Xeon). The
+    discretisation error is orders above either: halving dt changes this response by 6e-4 of its
+    amplitude."""
     C = 16
+    n_steps = 2000
     amps = np.linspace(0.01, 0.3, C)
     alpha = np.linspace(0.0, 0.05, C)
     beta = np.linspace(0.0, 2e-4, C)
@@ -138,13 +131,20 @@ def test_case_alone_equals_case_in_batch(cable_model):
                            f_ext=system.external_force("dead"))
     batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta))
     dt = 0.5 * batch.critical_dt()
-    rb = batch.run(2000, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
-    for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, 1e-8)):
+    rb = batch.run(n_steps, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
+
+    def alone(i, lanes, amplitude):
         one = ExplicitSolver(system, 1, "large-deformation", load_case="dead", rayleigh=(alpha[i], beta[i]),
                              lanes=lanes)
-        r1 = one.run(2000, dt, state=one.initial_state(mode=1, amplitude=amps[i], modes=modes))
+        r1 = one.run(n_steps, dt, state=one.initial_state(mode=1, amplitude=amplitude, modes=modes))
+        return r1.state.u[0] - one.initial.u
+
+    du9 = rb.state.u[9] - batch.initial.u
+    s1 = np.abs(alone(9, 8, amps[9] * (1 + np.finfo(float).eps)) - du9).max() / np.abs(du9).max()
+    scalar_tol = np.sqrt(n_steps) * 10 * max(s1, np.finfo(float).eps)  # no amplification: s1 = eps
+    for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, scalar_tol)):
         du = rb.state.u[i] - batch.initial.u
-        np.testing.assert_allclose(r1.state.u[0] - one.initial.u, du, rtol=0, atol=tol * np.abs(du).max())
+        np.testing.assert_allclose(alone(i, lanes, amps[i]), du, rtol=0, atol=tol * np.abs(du).max())
 
 
 def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
@@ -172,7 +172,7 @@ def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
 
 
 def test_power_iteration_against_lumped_beam_closed_form():
-    """Power iteration on a free-free lumped beam element pair vs REFERENCES.md's omega_max^2 =
+    """Power iteration on a free-free lumped beam element pair vs docs/references.md's omega_max^2 =
     EI/(m L^4) max(48 + 6/a, 2/a) for a single element with nodal rotary inertia J = a m L^3 (1e-8),
     checking the oracle used by the test above."""
     L, EI, m, a = 2.0, 3.0, 5.0, 0.05
@@ -211,7 +211,7 @@ def test_rayleigh_free_decay_log_decrement():
     """Free decay of the first mode of a cantilever with Rayleigh damping xi = 2 % at modes 1 and 3:
     logarithmic decrement over 8 cycles delta = 2 pi xi / sqrt(1 - xi^2) within 5 % (linear geometry:
     the damping ratio is amplitude-independent)."""
-    model = cantilever(10)
+    model = unit_cantilever(10)
     system = StructuralSystem(model)
     modes = modal_analysis(system, 4, geometry="linear")
     w = modes.omega
@@ -232,7 +232,7 @@ def test_linear_energy_is_conserved():
     """Undamped linear run over 1e5 steps: the leapfrog energy E = 1/2 v(n-1/2) M v(n+1/2) + 1/2 q K q
     (conserved exactly by central differences for a linear system) stays within 0.1 % of its initial
     value (measured ~1e-12); a frame perturbed in modes 1 and 3 (displacement) plus an initial velocity."""
-    model = cantilever(8)
+    model = unit_cantilever(8)
     system = StructuralSystem(model)
     modes = modal_analysis(system, 4, geometry="linear")
     solver = ExplicitSolver(system, 1, "linear")

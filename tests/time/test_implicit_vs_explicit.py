@@ -11,9 +11,6 @@ by ``Omega / (2 atan(Omega / 2)) - 1`` (Omega = omega dt) and has no amplitude e
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -21,20 +18,14 @@ from taichi_flutter.analysis.amplitude import lco_extrapolation, upcrossing_cycl
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.time.flutter_start import BranchMotion, explicit_start, implicit_start
+from tests.helpers import decks
+from tests.helpers.paths import SMALL_MODEL as SMALL, SYNTHETIC_RF as RF_FILE
 
-ROOT = Path(__file__).resolve().parents[2]
-SMALL = ROOT / "models/small_suspension/model.toml"
-RF_FILE = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
-
-_spec = importlib.util.spec_from_file_location("decks", ROOT / "tests/frequency/decks.py")
-decks = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(decks)
 
 
 # ------------------------------------------------------------------------------------------------------
 # (a) free vibration of small_suspension, large deformation
 # ------------------------------------------------------------------------------------------------------
-@pytest.mark.skipif(not SMALL.exists(), reason="no models/small_suspension")
 def test_free_vibration_small_suspension_large_deformation():
     """models/small_suspension about its dead-load equilibrium (load case "dead" held), large deformation,
     no damping, started at rest displaced 2 m at mid-span (1/300 of the 600 m span) in V-S-1 (0.240 Hz,
@@ -170,7 +161,7 @@ def lco_amplitude(t, x, tau, skip_cycles=2):
 
 def test_lco_implicit_converges_to_explicit():
     """Self-excited forces (RF model of models/aero/truss_girder_synthetic_rf.toml, tracker live) on the
-    uniform deck of tests/frequency/decks.py (20 elements, rotary inertia 1e6 kg m^2/m, linear geometry) at
+    uniform deck of tests/helpers/decks.py (20 elements, rotary inertia 1e6 kg m^2/m, linear geometry) at
     1.45 U_c (U_c ~ 22.4 m/s): both integrators start in the frequency domain's flutter-branch mode at the
     full-mode LCO (9.61 deg at mid-span, 0.146 Hz), with its steady lag states and the tracker at the
     mode's node amplitudes, and run 240 s (~3 attraction times tau = 1/(omega A dxi/dA) = 81 s of the
@@ -220,14 +211,18 @@ def test_lco_implicit_converges_to_explicit():
 # ------------------------------------------------------------------------------------------------------
 # the implicit solver's fixed-pattern matrices are the shared library's
 # ------------------------------------------------------------------------------------------------------
-@pytest.mark.skipif(not SMALL.exists(), reason="no models/small_suspension")
 def test_implicit_fixed_pattern_matrices_equal_the_shared_library():
     """The large-deformation implicit step assembles its reduced matrices into one fixed pattern (speed);
     at a perturbed state of small_suspension (every rigid-link arm turned, 44 slaves) they equal the
     products of the shared library to round-off (1e-13 of the largest entry): the constraint map T, the tangent
     ``StructuralSystem.evaluate(...).K`` (element matrices, springs, ``T^T K T``, rigid-link term), the
     mass ``T^T M(R) T``, the rigid-link term of another force, ``A P`` with ``P = J_l(theta)^-1`` on every
-    independent rotation, and ``T^T A T`` of a full-DOF external (aerodynamic) tangent."""
+    independent rotation, and ``T^T A T`` of a full-DOF external (aerodynamic) tangent. The internal force
+    is the same code on both sides (the same element kernels and assembler): bitwise. The matrices are the
+    same products summed in another order (element contributions straight into the pattern vs sparse
+    products): an entry is a sum of at most ~50 products of element entries (12x12 blocks, a node joined by
+    up to 6 elements, T with rigid-link arms), so the orders differ by at most ~50 eps = 1.1e-14 of the sum
+    of the magnitudes, itself at most a few times the largest entry: 1e-13."""
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.time.implicit import ImplicitSolver
