@@ -12,11 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "taichi_flutter"
 
 #: (module, module) import cycles that wait for work in files owned by another work stream
-KNOWN_CYCLES = {
-    # commands/run.py imports run_implicit lazily and run_implicit imports run's private helpers: the
-    # run-layer refactor (issue 15 item 3 / the batch-run issue) gives them one shared module
-    frozenset({"taichi_flutter.commands.run", "taichi_flutter.commands.run_implicit"}),
-}
+KNOWN_CYCLES: set = set()
 
 #: (module, private name) uses that wait for the typed interfaces of issue 15 items 1-2 (plan dataclass,
 #: recorder buffers owned by the program, public clock and DofMap / StructuralSystem accessors) or for the
@@ -37,19 +33,8 @@ KNOWN_PRIVATE = {
     ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py
     ("taichi_flutter.frequency.fullmode", "_deck_w"),  # issue 15 item 1
     ("taichi_flutter.frequency.aero_matrices", "_check_Vr"),  # issue 15 item 1
-    ("taichi_flutter.study.runner", "_auto_dt"),  # run-layer refactor (study/runner.py, time_cases.py)
-    ("taichi_flutter.study.runner", "_lco_at"),  # run-layer refactor
     ("taichi_flutter.commands.section_lco", "_user_error"),  # reliability work on commands/section_*.py
     ("taichi_flutter.commands.fit_rf", "_user_error"),  # reliability work on commands/fit_rf.py
-    ("taichi_flutter.commands.run", "_step"),  # issue 15 item 1: public clock of the solver
-    ("taichi_flutter.commands.run", "_t"),  # issue 15 item 1: public clock / recorder data
-    ("taichi_flutter.commands.run", "_data"),  # issue 15 item 1
-    ("taichi_flutter.commands.run_implicit", "_mode_scale"),  # run-layer refactor
-    ("taichi_flutter.commands.run_implicit", "_default_records"),  # run-layer refactor
-    ("taichi_flutter.commands.run_implicit", "_make_recorder"),  # run-layer refactor
-    ("taichi_flutter.commands.run_implicit", "_summary"),  # run-layer refactor
-    ("taichi_flutter.commands.run_implicit", "_t"),  # issue 15 item 1
-    ("taichi_flutter.commands.run_implicit", "_data"),  # issue 15 item 1
 }
 
 
@@ -201,12 +186,12 @@ def test_no_private_name_of_another_module():
 
 def test_lower_layers_do_not_import_the_command_line():
     """Only the CLI (cli.py, commands/) imports commands/; study/ in particular uses the neutral
-    io/json_output.py (study/runner.py still imports commands._common: run-layer refactor)."""
+    io/json_output.py."""
     edges, _ = _analyse()
     bad = {(m, t) for m, out in edges.items() for t in out
            if t.startswith("taichi_flutter.commands") and not (m.startswith("taichi_flutter.commands")
                                                                or m == "taichi_flutter.cli")}
-    assert bad <= {("taichi_flutter.study.runner", "taichi_flutter.commands._common")}, sorted(bad)
+    assert not bad, sorted(bad)
 
 
 def test_model_has_no_solver_code():

@@ -170,7 +170,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, w
         fg.harmonics_and_work(out, harm, summary["work"], written)
     summary["wall_s"] = time.perf_counter() - t_start
     summary["figures"] = written
-    from taichi_flutter.commands._common import write_json
+    from taichi_flutter.io.json_output import write_json
     from taichi_flutter.study.report import write_report
 
     write_json(out / "summary.json", summary)
