@@ -4,12 +4,16 @@ per-node state (``SyntheticLagStates``: 112 lag states per deck node per case), 
 
     python benchmarks/explicit_throughput.py --json OUT.json [--model models/paper_1650m/model.toml]
         [--cases 1 8 16 32] [--steps 400] [--opensees-steps 20] [--threads 2]
+        [--arch cuda --lanes 1 --cases 64 256 1024 4096 --device-bandwidth 3.35e12]
 
 Reported per C: case-steps/s (wall clock) and per CPU-second of this process (the machine may be shared:
 the load average is printed), estimated flops and bytes per case-step (operation counts of the kernel's
 parts, bytes of the fields it streams) and the fractions of the machine bounds of TAICHI_NOTES.md
 (FP64 150 GFLOP/s, L3 42 GB/s, 2 cores) and of this CPU's nominal FP64 peak. JSON keys
-``case_steps_per_s`` (C = 16), ``opensees_case_steps_per_s``, ``ratio``, plus the per-C table.
+``case_steps_per_s`` (C = 16), ``opensees_case_steps_per_s``, ``ratio``, plus the per-C table (with the
+kernel layout the solver chose: ``cooperative`` for one block on several threads, ``blocks``, or
+``parallel`` on CUDA, where ``fraction_device_bandwidth`` is the streamed bytes over
+``--device-bandwidth``; ``--opensees-steps 0`` skips OpenSees).
 """
 
 from __future__ import annotations
@@ -102,11 +106,14 @@ def main(argv=None):
     ap.add_argument("--lanes", type=int, default=8)
     ap.add_argument("--assembly", default="gather")
     ap.add_argument("--states", type=int, default=112)
+    ap.add_argument("--arch", default="cpu", choices=["cpu", "cuda"])
+    ap.add_argument("--layout", default="auto")
+    ap.add_argument("--device-bandwidth", type=float, default=3.35e12, help="B/s (default: H100 SXM HBM3)")
     args = ap.parse_args(argv)
 
     from taichi_flutter import backend
 
-    backend.init("cpu", cpu_max_num_threads=args.threads)
+    backend.init(args.arch, cpu_max_num_threads=args.threads if args.arch == "cpu" else None)
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.time.explicit import ExplicitSolver
@@ -122,7 +129,8 @@ def main(argv=None):
         plug = SyntheticLagStates(deck, n_states=args.states)
         t0 = time.perf_counter()
         solver = ExplicitSolver(system, C, "large-deformation", load_case="dead", plugins=[plug],
-                                rayleigh=(0.005, 2e-4), lanes=args.lanes, assembly=args.assembly)
+                                rayleigh=(0.005, 2e-4), lanes=args.lanes, assembly=args.assembly, arch=args.arch,
+                                layout=args.layout, threads=args.threads if args.arch == "cpu" else None)
         if dt is None:
             dt = solver.resolve_dt("auto")
         solver.run(5, dt)
@@ -141,9 +149,10 @@ def main(argv=None):
             cases=C, case_steps_per_s=best_wall, case_steps_per_cpu_s=best_cpu, flops_per_case_step=fl,
             bytes_per_case_step=by, gflops=best_wall * fl / 1e9, gbytes_per_s=best_wall * by / 1e9,
             fraction_notes_fp_peak=best_wall * fl / NOTES_FLOPS, fraction_notes_l3=best_wall * by / NOTES_L3,
-            fraction_this_cpu_fp_peak=best_wall * fl / peak, build_and_compile_s=build,
+            fraction_this_cpu_fp_peak=best_wall * fl / peak, build_and_compile_s=build, layout=solver.layout,
+            fraction_device_bandwidth=best_wall * by / args.device_bandwidth if args.arch == "cuda" else None,
             load_average=os.getloadavg()[0], memory=solver.memory_report(args.steps)))
-        print(f"C={C:3d}: {best_wall:9.0f} case-steps/s wall, {best_cpu:9.0f} per CPU-s, "
+        print(f"C={C:3d} ({solver.layout}): {best_wall:9.0f} case-steps/s wall, {best_cpu:9.0f} per CPU-s, "
               f"{fl / 1e3:.0f} kflop and {by / 1e6:.2f} MB per case-step, {best_wall * fl / 1e9:.1f} GFLOP/s "
               f"(load {os.getloadavg()[0]:.1f})", flush=True)
         solver.close()
@@ -152,6 +161,8 @@ def main(argv=None):
     os_rate = None
     os_note = ""
     try:
+        if args.opensees_steps < 2:
+            raise RuntimeError("--opensees-steps < 2")
         from taichi_flutter.io import opensees as osp
 
         mid = int(deck[len(deck) // 2])
@@ -172,7 +183,7 @@ def main(argv=None):
     c16 = next((r for r in rows if r["cases"] == 16), rows[-1])
     out = dict(
         model=str(args.model), geometry="large-deformation", plugin=f"SyntheticLagStates {args.states}/deck node",
-        deck_nodes=len(deck), dt=dt, lanes=args.lanes, assembly=args.assembly, threads=args.threads,
+        deck_nodes=len(deck), dt=dt, lanes=args.lanes, assembly=args.assembly, threads=args.threads, arch=args.arch,
         cpu=cpu_name, cpu_nominal_fp64_peak=peak, python=platform.python_version(),
         case_steps_per_s=c16["case_steps_per_s"], case_steps_per_cpu_s=c16["case_steps_per_cpu_s"],
         opensees_case_steps_per_s=os_rate, ratio=(c16["case_steps_per_s"] / os_rate) if os_rate else None,

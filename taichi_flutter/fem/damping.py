@@ -29,3 +29,52 @@ def rayleigh_damping_ratio(omega, alpha: float, beta: float):
     """Damping ratio of Rayleigh damping at circular frequency ``omega``: alpha/(2 w) + beta w/2."""
     omega = np.asarray(omega, dtype=float)
     return alpha / (2.0 * omega) + beta * omega / 2.0
+
+
+LOWPASS_CUTOFF_FACTOR = 20.0
+"""Default cut-off of the low-pass stiffness damping: this many times the higher Rayleigh frequency
+(``docs/explicit-solver.md``): modes up to it keep their Rayleigh ratio within (1/20)^2 = 0.25 % before
+the correction of :func:`lowpass_coefficients`."""
+
+
+def lowpass_damping_ratio(omega, alpha, beta, cutoff):
+    """Damping ratio of mass-proportional damping ``alpha`` plus stiffness-proportional damping ``beta``
+    through a first-order low-pass filter of cut-off ``cutoff`` (rad/s):
+    ``alpha/(2 w) + (beta w/2) / (1 + (w/w_c)^2)`` (the filter's in-phase part; Rayleigh for w << w_c)."""
+    omega = np.asarray(omega, dtype=float)
+    return alpha / (2.0 * omega) + 0.5 * beta * omega / (1.0 + (omega / cutoff) ** 2)
+
+
+def lowpass_cutoff(alpha, beta, frequencies=None, factor: float = LOWPASS_CUTOFF_FACTOR) -> np.ndarray:
+    """Default cut-off (rad/s) per case: ``factor`` x the higher of the two Rayleigh ``frequencies``
+    (omega_i, omega_j) when known, else ``factor`` x 2 sqrt(alpha/beta) (for equal ratios at the two modes
+    sqrt(alpha/beta) = sqrt(omega_i omega_j), so 2 sqrt(alpha/beta) >= omega_j while omega_j/omega_i <= 4).
+    Cases without stiffness damping get ``inf`` (no filter)."""
+    alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
+    beta = np.broadcast_to(np.asarray(beta, dtype=float), alpha.shape)
+    out = np.full(alpha.shape, np.inf)
+    damped = beta > 0
+    if frequencies is not None:
+        ref = max(float(frequencies[0]), float(frequencies[1]))
+        out[damped] = factor * ref
+    else:
+        if np.any(damped & ~(alpha > 0)):
+            raise ValueError("low-pass stiffness damping without mass-proportional damping (alpha = 0): give the "
+                             "Rayleigh frequencies or the cut-off (damping_frequencies= / damping_cutoff=)")
+        out[damped] = factor * 2.0 * np.sqrt(alpha[damped] / beta[damped])
+    return out
+
+
+def lowpass_coefficients(alpha, beta, frequencies, cutoff) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients (alpha', beta') per case such that the low-pass model
+    (:func:`lowpass_damping_ratio`) has at the two ``frequencies`` exactly the Rayleigh ratios of
+    (alpha, beta) (a 2x2 linear system per case; ``cutoff`` inf: unchanged)."""
+    alpha = np.atleast_1d(np.asarray(alpha, dtype=float)).copy()
+    beta = np.broadcast_to(np.asarray(beta, dtype=float), alpha.shape).copy()
+    cutoff = np.broadcast_to(np.asarray(cutoff, dtype=float), alpha.shape)
+    w = np.array([float(frequencies[0]), float(frequencies[1])])
+    for c in np.flatnonzero(np.isfinite(cutoff) & (beta > 0)):
+        target = rayleigh_damping_ratio(w, alpha[c], beta[c])
+        A = np.stack([1.0 / (2.0 * w), 0.5 * w / (1.0 + (w / cutoff[c]) ** 2)], axis=1)
+        alpha[c], beta[c] = np.linalg.solve(A, target)
+    return alpha, beta

@@ -17,7 +17,11 @@ time-step limit: ``docs/explicit-solver.md``. In short:
 * Rayleigh damping ``alpha M v + beta K_t v`` with ``K_t v(n-1/2) = (f_int(n) - f_int(n-1))/dt``: the
   directional derivative of the internal force along the motion of the last step (exact for the
   constant geometries, second order for large deformation), so it grows with the amplitude where the
-  tangent does (paper Fig. 17b);
+  tangent does (paper Fig. 17b); by default (``damping_model="lowpass"``) the ``beta`` term passes a
+  first-order low-pass filter of cut-off 20 x the higher Rayleigh frequency, so that it no longer sets the
+  time step (the two Rayleigh modes keep their ratios exactly);
+* kernel layout chosen automatically: both cores on one case block (``cooperative``) when there are
+  fewer blocks than threads, a thread per block otherwise, one launch per step on CUDA;
 * ``dt="auto"``: :data:`~taichi_flutter.time.explicit_stability.SAFETY` x the damped element-bound limit;
   a larger requested ``dt`` is refused.
 
@@ -32,6 +36,7 @@ Example::
 
 from __future__ import annotations
 
+import os
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -207,6 +212,14 @@ class ExplicitSolver:
     rayleigh : ``(alpha, beta)``, scalars or (C,) arrays: Rayleigh coefficients per case
     damping : ``(xi, omega_1, omega_2)`` (xi scalar or (C,)): Rayleigh coefficients giving ratio xi at
         both circular frequencies (paper Eqs. 14-15); exclusive with ``rayleigh``
+    damping_model : ``"lowpass"`` (default): the stiffness term ``beta K_t v`` through a first-order
+        low-pass filter of cut-off ``damping_cutoff``, so that it no longer shrinks the time step, with
+        (alpha, beta) adjusted to keep the ratios of the two Rayleigh modes exact when their frequencies are
+        known; ``"rayleigh"``: ``beta K_t v`` as it is (the classical damped limit). docs/explicit-solver.md
+    damping_cutoff : rad/s, scalar or (C,): the filter's cut-off (default
+        :func:`taichi_flutter.fem.damping.lowpass_cutoff`: 20 x the higher Rayleigh frequency)
+    damping_frequencies : ``(omega_1, omega_2)`` (rad/s) of the Rayleigh modes of ``rayleigh=`` (taken
+        from ``damping=``): their ratios are kept exact under ``lowpass``
     plugins : :class:`~taichi_flutter.time.explicit_plugins.NodalForcePlugin` instances (per-case nodal
         forces, aerodynamic lag states)
     recorders : :class:`Recorder` instances
@@ -219,6 +232,10 @@ class ExplicitSolver:
         also a non-finite value or an angular velocity above ``omega_bound`` (rad/s) stops a case
     lanes : SIMD width (cases per block); default 8, or 1 for a single case (no idle lanes)
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
+    layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
+        (:data:`~taichi_flutter.time.explicit_kernels.LAYOUTS`); auto: ``parallel`` on CUDA, ``cooperative``
+        on a CPU with more threads than case blocks, else ``blocks``
+    threads : CPU threads (default: the cores this process may use); the Taichi runtime's own cap applies
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
     rotary_floor : see :func:`taichi_flutter.fem.mass.lumped_mass`
     chunk : most steps per kernel launch (recorder buffers hold one chunk; read back after each)
@@ -228,7 +245,8 @@ class ExplicitSolver:
                  rayleigh=None, damping=None, plugins=(), recorders=(), initial: StructuralState | None = None,
                  equilibrate="auto", bound: float | None = None, omega_bound: float = 1e4, lanes: int | None = None,
                  assembly: str = "gather", arch: str = "cpu", rotary_floor: bool = True, chunk: int = DEFAULT_CHUNK,
-                 verbose: bool = False):
+                 verbose: bool = False, damping_model: str = "lowpass", damping_cutoff=None,
+                 damping_frequencies=None, layout: str = "auto", threads: int | None = None):
         backend.init(arch)
         self.system = model if isinstance(model, StructuralSystem) else StructuralSystem(model, rotary_floor)
         self.model = self.system.model
@@ -240,9 +258,15 @@ class ExplicitSolver:
             raise ValueError(f"assembly must be 'gather' or 'scatter', got {assembly!r}")
         self.lanes = int(lanes) if lanes is not None else (1 if self.n_cases == 1 else 8)
         self.n_blocks = -(-self.n_cases // self.lanes)
+        self.threads = int(threads) if threads is not None else len(os.sched_getaffinity(0))
+        self.layout = self._layout(layout, arch, assembly)
         self.load_case = load_case
         self.verbose = verbose
-        self.alpha, self.beta = self._damping(rayleigh, damping)
+        self.rayleigh = self._damping(rayleigh, damping)
+        if damping is not None and damping_frequencies is None:
+            damping_frequencies = (damping[1], damping[2])
+        self.damping_model = damping_model
+        self.alpha, self.beta, self.cutoff = self._damping_model(damping_model, damping_cutoff, damping_frequencies)
         self.plugins = list(plugins)
         self.recorders = list(recorders)
         self.initial = (initial or StructuralState.initial(self.model)).copy()
@@ -264,12 +288,14 @@ class ExplicitSolver:
         self.program = ExplicitProgram(self.plan, self.n_blocks, self.lanes, self.geometry,
                                        with_beta=bool(np.any(self.beta != 0.0)), plugins=self.plugins,
                                        recorders=self.recorders, assembly=assembly, bound=self.bound,
-                                       omega_bound=omega_bound)
+                                       omega_bound=omega_bound, lowpass=damping_model == "lowpass",
+                                       layout=self.layout, n_threads=self.threads)
         self.info = {"build_s": _time.perf_counter() - t0}
         self.program.alpha.from_numpy(lanes_from_cases(self.alpha, self.n_blocks, self.lanes))
         self.program.beta.from_numpy(lanes_from_cases(self.beta, self.n_blocks, self.lanes))
         self.state = None
         self._stability = None
+        self._kappa_dt = None
         self.set_state(self.initial_state())
         self._equilibrate(equilibrate)
         self.info["compile_s"] = _time.perf_counter() - t0
@@ -294,6 +320,44 @@ class ExplicitSolver:
         if np.any(a < 0) or np.any(b < 0):
             raise ValueError("Rayleigh coefficients must be non-negative")
         return a, b
+
+    def _damping_model(self, model, cutoff, frequencies):
+        """(alpha, beta, cutoff) of the kernel: the Rayleigh coefficients as given (``rayleigh``, cut-off
+        inf), or the low-pass model's (``lowpass``: cut-off per case, coefficients corrected so that the two
+        Rayleigh modes keep their ratios exactly when their frequencies are known)."""
+        from ..fem.damping import lowpass_coefficients, lowpass_cutoff
+
+        from .explicit_stability import DAMPING_MODELS
+
+        a, b = self.rayleigh
+        if model not in DAMPING_MODELS:
+            raise ValueError(f"damping_model must be one of {DAMPING_MODELS}, got {model!r}")
+        if model == "rayleigh" or not np.any(b > 0):
+            return a.copy(), b.copy(), np.full(self.n_cases, np.inf)
+        if cutoff is None:
+            cut = lowpass_cutoff(a, b, frequencies)
+        else:
+            cut = np.broadcast_to(np.asarray(cutoff, dtype=float), (self.n_cases,)).copy()
+            if not np.all(cut > 0):
+                raise ValueError(f"damping_cutoff must be > 0 rad/s, got {cut.tolist()}")
+            cut[b == 0] = np.inf
+        if frequencies is None:
+            return a.copy(), b.copy(), cut
+        a2, b2 = lowpass_coefficients(a, b, frequencies, cut)
+        return a2, b2, cut
+
+    def _layout(self, layout, arch, assembly):
+        from .explicit_kernels import LAYOUTS
+
+        if layout == "auto":
+            import taichi as ti
+
+            if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda:  # the backend actually running
+                return "parallel"
+            return "cooperative" if (self.n_blocks < self.threads and assembly == "gather") else "blocks"
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be 'auto' or one of {LAYOUTS}, got {layout!r}")
+        return layout
 
     def _check_nodes(self):
         dm = self.system.dofs
@@ -420,14 +484,16 @@ class ExplicitSolver:
             N_truss = None
             if len(self.model.trusses):
                 N_truss = self.system.evaluate(self.initial, tangent=False).truss_axial_force
-            return stability_bound(self.system, self.alpha, self.beta, N_truss)
+            return stability_bound(self.system, self.alpha, self.beta, N_truss, damping_model=self.damping_model,
+                                   cutoff=self.cutoff)
         if self._stability is None:
             if "K_red" in self.plan:
                 K = self.plan["K_red"]
             else:
                 K = self.system.tangent(self.initial, "large-deformation", f_ext=self.f_dead)
             M = self.system.mass_matrix(self.initial)
-            self._stability = stability_bound(self.system, self.alpha, self.beta, K=K, M=M)
+            self._stability = stability_bound(self.system, self.alpha, self.beta, K=K, M=M,
+                                              damping_model=self.damping_model, cutoff=self.cutoff)
         return self._stability
 
     def critical_dt(self) -> float:
@@ -553,6 +619,8 @@ class ExplicitSolver:
         self._t = float(state.t)
         if self.geometry == "large-deformation" and prog.with_beta:
             prog.residual()  # fprev = f_int(state): no stiffness damping force in the first step
+        if prog.lowpass:
+            prog.fdamp.fill(0.0)  # a fresh state has no damping memory (checkpoint/restore keeps it)
 
     def get_state(self) -> ExplicitState:
         """Download the state of all cases."""
@@ -639,6 +707,19 @@ class ExplicitSolver:
                 f"MiB for {n_steps} steps (largest: " + ", ".join(f"{k} {v / 2**20:.1f} MiB" for k, v in big) + ")")
 
     # --- running ---------------------------------------------------------------------------------
+    def compile(self) -> float:
+        """Compile (or load from the offline cache) the stepping kernels now, without changing the state, so
+        that a timed :meth:`run` does not include it; returns the seconds it took."""
+        t0 = _time.perf_counter()
+        prog = self.program
+        if self.layout == "parallel":  # one step kernel: take a step and put everything back
+            saved = self.checkpoint()
+            prog.step_parallel(0, self.resolve_dt("auto"), self._t, self._step, 0, self._step)
+            self.restore(saved)
+        else:
+            prog.advance(0, 1.0, self._t, self._step, 0, self._step, 0)  # zero steps: nothing changes
+        return _time.perf_counter() - t0
+
     def simulate(self, state_in: ExplicitState | None, state_out: ExplicitState | None, n_steps: int, dt,
                  chunk: int | None = None) -> ExplicitResult:
         """Advance ``n_steps`` steps of size ``dt`` from ``state_in`` (None: the solver's current state) and
@@ -682,6 +763,10 @@ class ExplicitSolver:
         if verbose:
             print(self.memory_report(n_steps), file=sys.stderr)
         prog = self.program
+        if prog.lowpass and self._kappa_dt != dt:
+            kappa = -np.expm1(-self.cutoff * dt)  # 1 - exp(-omega_c dt); 1 where no filter (cut-off inf)
+            prog.kappa.from_numpy(lanes_from_cases(kappa, self.n_blocks, self.lanes))
+            self._kappa_dt = dt
         t_start = _time.perf_counter()
         self._run_origin = (self._step, self._t, dt)
         done = 0
@@ -690,7 +775,14 @@ class ExplicitSolver:
             last = done + k == n_steps
             step0 = self._step
             end_rec = 1 if last else 0
-            prog.advance(k, dt, self._t, step0, 0 if self._started else 1, step0, end_rec)
+            first = 0 if self._started else 1
+            if self.layout == "parallel":
+                for s in range(k):
+                    prog.step_parallel(s, dt, self._t, step0, first, step0)
+                if end_rec and self.recorders:
+                    prog.record_now(step0 + k, step0)
+            else:
+                prog.advance(k, dt, self._t, step0, first, step0, end_rec)
             self._started = True
             for rec in self.recorders:
                 steps = np.arange(step0, step0 + k + (1 if last else 0))
@@ -736,7 +828,7 @@ class ExplicitSolver:
         self.program.destroy()
 
 
-_RESTART_FIELDS = ("u", "R", "v", "w", "q", "qd", "fprev", "kq_prev", "alive", "fail_step", "fail_node")
+_RESTART_FIELDS = ("u", "R", "v", "w", "q", "qd", "fprev", "kq_prev", "fdamp", "alive", "fail_step", "fail_node")
 """Device fields that :meth:`ExplicitSolver.checkpoint` saves as they are (where they exist): the state in
 the solver's own variables (body-frame angular velocity, or ``q``/``qd`` of the constant geometries: the
 conversion to an :class:`ExplicitState` and back is exact only to round-off), the damping memory and the

@@ -4,11 +4,15 @@ Layout (``docs/explicit-solver.md``, TAICHI_NOTES.md)
 -----------------------------------------------------
 * Cases are SIMD lanes: every per-case value is a ``ti.Vector(W)`` (W = 8 by default), cases ``8 b .. 8 b
   + 7`` form *block* ``b``. State fields are ``ti.Vector.field(W)`` of shape ``(n_blocks, n_nodes, k)``.
-* One kernel launch advances ``n_steps`` steps: the outermost loop runs over case blocks (padded to
-  ``PAD`` iterations per block, since the CPU backend hands out parallel iterations in chunks of 512 and a
-  loop of <= 512 iterations would run on one thread); inside it, in one thread, the time loop, and inside
-  that the element and node loops. Each thread owns whole blocks: no atomics anywhere, and the result of
-  a case does not depend on the number of threads or on the other cases of its block (lanes do not mix).
+* Three layouts (:data:`LAYOUTS`) run the same per-element and per-node functions: ``blocks`` (one launch
+  advances a chunk of steps; the outermost loop runs over case blocks, padded to ``PAD`` iterations per
+  block since the CPU backend hands out parallel iterations in chunks of 512; each thread owns whole
+  blocks and runs the time loop), ``cooperative`` (one launch per chunk; every thread takes items of every
+  step -- a strided share of the elements or of the nodes -- in order from a work counter, an item
+  starting once the previous phases are done: both cores on one block) and ``parallel`` (one launch per
+  step, loops over blocks x elements and blocks x nodes: the GPU layout). Lanes never mix and the node
+  sums have a fixed order, so the result of a case depends neither on the thread count nor on the other
+  cases of its block.
 * Element forces are evaluated per element into a per-element buffer and *gathered* per node through a
   node -> element-end incidence list (``assembly="gather"``), or added into per-node accumulators in
   element order (``assembly="scatter"``; plain loads and stores, race-free because a block belongs to one
@@ -43,6 +47,18 @@ from ..fem.truss import g_truss_force
 
 PAD = 512
 """Iterations of the padded outer loop per case block (the CPU backend's parallel chunk size)."""
+
+LAYOUTS = ("blocks", "cooperative", "parallel")
+"""``blocks``: one thread per case block, the time loop inside (CPU, n_blocks >= threads);
+``cooperative``: one launch per chunk, all threads share the elements and nodes of every step through a
+work counter (CPU, fewer blocks than threads); ``parallel``: one launch per step, loops over blocks x
+elements and blocks x nodes (GPU). Same item functions, same arithmetic: bitwise equal results."""
+
+CHUNKS_PER_THREAD = 4
+"""Cooperative layout: work items per thread and phase (elements, nodes) of a step (load balance)."""
+
+NO_FAILURE = 2**30
+"""``fail_cand`` of a lane without a failing node in the current step."""
 
 EXP_FAST_ANGLE = 0.1
 """Below this rotation increment per step (rad, all lanes) the exponential map uses its Taylor series."""
@@ -138,13 +154,21 @@ class ExplicitProgram:
     """
 
     def __init__(self, plan: dict, n_blocks: int, lanes: int, geometry: str, with_beta: bool, plugins,
-                 recorders, assembly: str = "gather", bound: float = 1e3, omega_bound: float = 1e4):
+                 recorders, assembly: str = "gather", bound: float = 1e3, omega_bound: float = 1e4,
+                 lowpass: bool = False, layout: str = "blocks", n_threads: int = 1):
         self.plan = plan
         self.B = int(n_blocks)
         self.W = int(lanes)
         self.geometry = geometry
         self.linear = geometry != "large-deformation"
         self.with_beta = bool(with_beta)
+        self.lowpass = bool(lowpass) and self.with_beta
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        if layout != "blocks" and assembly != "gather":
+            raise ValueError(f"layout {layout!r} needs assembly='gather' (the scatter accumulators are per block)")
+        self.layout = layout
+        self.n_threads = max(int(n_threads), 1)
         self.plugins = list(plugins)
         self.recorders = list(recorders)
         self.assembly = assembly
@@ -195,7 +219,10 @@ class ExplicitProgram:
         self.alive = self._lanes("alive", (B,))
         self.fail_step = self._lanes("fail_step", (B,), i32)
         self.fail_node = self._lanes("fail_node", (B,), i32)
-        self.flag = self._scalar("flag", (B,), i32)
+        self.fail_cand = self._lanes("fail_cand", (B,), i32)  # lowest failing node of this step (atomic min)
+        self.kappa = self._lanes("kappa", (B,))  # low-pass damping: 1 - exp(-cutoff dt) (set per dt)
+        self.claim = self._scalar("claim", (1,), i32)  # cooperative layout: work items claimed / done
+        self.done = self._scalar("done", (1,), i32)
         if self.linear:
             self.kb_ptr = self._scalar("kb_ptr", (N + 1,), i32)
             nnzb = max(len(p["kb_col"]), 1)
@@ -206,6 +233,8 @@ class ExplicitProgram:
             self.qd = self._lanes("qd", (B, N, 6))
             if self.with_beta:
                 self.kq_prev = self._lanes("kq_prev", (B, N, 6))
+                if self.lowpass:
+                    self.fdamp = self._lanes("fdamp", (B, N, 6))
         else:
             self.jb = self._scalar("jb", (N, 3, 3))
             self.mc = self._scalar("mc", (N, 3))
@@ -229,6 +258,8 @@ class ExplicitProgram:
             self.fres = self._lanes("fres", (B, N, 6))
             if self.with_beta:
                 self.fprev = self._lanes("fprev", (B, N, 6))
+                if self.lowpass:
+                    self.fdamp = self._lanes("fdamp", (B, N, 6))
             if self.assembly == "gather":
                 self.fbuf = self._lanes("fbuf", (B, max(E, 1), 12))
                 self.tbuf = self._lanes("tbuf", (B, max(T, 1), 3))
@@ -261,6 +292,8 @@ class ExplicitProgram:
         self.alive.from_numpy(np.ones((self.B, self.W)))
         self.fail_step.from_numpy(-np.ones((self.B, self.W), np.int32))
         self.fail_node.from_numpy(-np.ones((self.B, self.W), np.int32))
+        self.fail_cand.from_numpy(np.full((self.B, self.W), NO_FAILURE, np.int32))
+        self.kappa.from_numpy(np.ones((self.B, self.W)))
         if self.linear:
             put(self.kb_ptr, p["kb_ptr"], np.int32)
             put(self.kb_col, pad(np.asarray(p["kb_col"], np.int32), 1), np.int32)
@@ -360,43 +393,53 @@ class ExplicitProgram:
                 add_acc(b, n2, f, 6, 6)
 
         @ti.func
+        def beam_element(b, e):
+            """End forces of beam e of block b into the element buffer (gather) or the accumulators."""
+            n1 = prog.b_nodes[e, 0]
+            n2 = prog.b_nodes[e, 1]
+            u1 = load3(prog.u, b, n1)
+            u2 = load3(prog.u, b, n2)
+            d = (prog.b_d0[e, 0] + u2[0] - u1[0], prog.b_d0[e, 1] + u2[1] - u1[1],
+                 prog.b_d0[e, 2] + u2[2] - u1[2])
+            F0 = ((prog.b_frame[e, 0], prog.b_frame[e, 1], prog.b_frame[e, 2]),
+                  (prog.b_frame[e, 3], prog.b_frame[e, 4], prog.b_frame[e, 5]),
+                  (prog.b_frame[e, 6], prog.b_frame[e, 7], prog.b_frame[e, 8]))
+            L0 = prog.b_props[e, 0]
+            EA = prog.b_props[e, 1]
+            GJ = prog.b_props[e, 2]
+            EIy = prog.b_props[e, 3]
+            EIz = prog.b_props[e, 4]
+            Rr, l, Rb1, Rb2 = g_beam_frame(d, load_R(b, n1), load_R(b, n2), F0)
+            # the fast path (small local rotations) and the general one are compiled separately
+            if g_beam_fast_ok(Rb1, Rb2).min() > 0.0:
+                store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, True)["f"])
+            else:
+                store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, False)["f"])
+
+        @ti.func
+        def truss_element(b, t):
+            """Axial force vector of truss t of block b into the element buffer or the accumulators."""
+            n1 = prog.t_nodes[t, 0]
+            n2 = prog.t_nodes[t, 1]
+            u1 = load3(prog.u, b, n1)
+            u2 = load3(prog.u, b, n2)
+            d = (prog.t_d0[t, 0] + u2[0] - u1[0], prog.t_d0[t, 1] + u2[1] - u1[1],
+                 prog.t_d0[t, 2] + u2[2] - u1[2])
+            l, ev, Nf, act = g_truss_force(d, prog.t_props[t, 0], prog.t_props[t, 1], prog.t_props[t, 2])
+            if ti.static(gather):
+                for i in ti.static(range(3)):
+                    prog.tbuf[b, t, i] = Nf * ev[i]
+            else:
+                for i in ti.static(range(3)):
+                    prog.facc[b, n1, i] = prog.facc[b, n1, i] - Nf * ev[i]
+                    prog.facc[b, n2, i] = prog.facc[b, n2, i] + Nf * ev[i]
+
+        @ti.func
         def elements(b):
             for e in range(E):
-                n1 = prog.b_nodes[e, 0]
-                n2 = prog.b_nodes[e, 1]
-                u1 = load3(prog.u, b, n1)
-                u2 = load3(prog.u, b, n2)
-                d = (prog.b_d0[e, 0] + u2[0] - u1[0], prog.b_d0[e, 1] + u2[1] - u1[1],
-                     prog.b_d0[e, 2] + u2[2] - u1[2])
-                F0 = ((prog.b_frame[e, 0], prog.b_frame[e, 1], prog.b_frame[e, 2]),
-                      (prog.b_frame[e, 3], prog.b_frame[e, 4], prog.b_frame[e, 5]),
-                      (prog.b_frame[e, 6], prog.b_frame[e, 7], prog.b_frame[e, 8]))
-                L0 = prog.b_props[e, 0]
-                EA = prog.b_props[e, 1]
-                GJ = prog.b_props[e, 2]
-                EIy = prog.b_props[e, 3]
-                EIz = prog.b_props[e, 4]
-                Rr, l, Rb1, Rb2 = g_beam_frame(d, load_R(b, n1), load_R(b, n2), F0)
-                # the fast path (small local rotations) and the general one are compiled separately
-                if g_beam_fast_ok(Rb1, Rb2).min() > 0.0:
-                    store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, True)["f"])
-                else:
-                    store_beam(b, e, n1, n2, g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, False)["f"])
+                beam_element(b, e)
             for t in range(T):
-                n1 = prog.t_nodes[t, 0]
-                n2 = prog.t_nodes[t, 1]
-                u1 = load3(prog.u, b, n1)
-                u2 = load3(prog.u, b, n2)
-                d = (prog.t_d0[t, 0] + u2[0] - u1[0], prog.t_d0[t, 1] + u2[1] - u1[1],
-                     prog.t_d0[t, 2] + u2[2] - u1[2])
-                l, ev, Nf, act = g_truss_force(d, prog.t_props[t, 0], prog.t_props[t, 1], prog.t_props[t, 2])
-                if ti.static(gather):
-                    for i in ti.static(range(3)):
-                        prog.tbuf[b, t, i] = Nf * ev[i]
-                else:
-                    for i in ti.static(range(3)):
-                        prog.facc[b, n1, i] = prog.facc[b, n1, i] - Nf * ev[i]
-                        prog.facc[b, n2, i] = prog.facc[b, n2, i] + Nf * ev[i]
+                truss_element(b, t)
 
         @ti.func
         def node_force(b, n):
@@ -486,111 +529,141 @@ class ExplicitProgram:
             return [[prog.minv[n, i, j] for j in ti.static(range(6))] for i in ti.static(range(6))]
 
         @ti.func
-        def check(b, n, step, x: ti.template(), w2):
+        def check(b, n, x: ti.template(), w2):
+            """Mark the lanes of node n that left the bounds (``fail_cand``: the lowest such node of the step,
+            an atomic min, so that the result does not depend on the order the nodes are done in)."""
             m = ti.max(ti.max(ti.abs(x[0]), ti.abs(x[1])), ti.abs(x[2]))
             ok = (m <= bound) & (w2 <= wbound2)
             bad = ti.select(ok, 0.0, 1.0) * prog.alive[b]
             if bad.max() > 0.0:
                 for i in ti.static(range(W)):
                     if bad[i] > 0.0:
-                        prog.fail_step[b][i] = step
-                        prog.fail_node[b][i] = n
-                prog.alive[b] = prog.alive[b] * (1.0 - bad)
-                prog.flag[b] = 1
+                        ti.atomic_min(prog.fail_cand[b][i], n)
 
         @ti.func
-        def nodes_large(b, step, t, dt, h, alpha, beta):
-            alive = prog.alive[b]
-            for n in range(N):
-                kind = prog.kind[n]
-                if kind == 3:  # translations only (cable node): no rotation, diagonal mass, no slaves
-                    f = node_force(b, n)
-                    v = _vars(load3(prog.v, b, n))
-                    u = _vars(load3(prog.u, b, n))
-                    hd = h * dt * alive
-                    for i in ti.static(range(3)):
-                        net = prog.fdead[n, i] + prog.fcorr[n, i] - f[i]
-                        if ti.static(with_beta):
-                            net -= beta * (f[i] - prog.fprev[b, n, i]) / dt
-                            prog.fprev[b, n, i] = f[i]
-                        v[i] += hd * (prog.minv[n, i, i] * net - alpha * v[i])
-                        u[i] += dt * v[i]
-                    store3(prog.u, b, n, u)
-                    store3(prog.v, b, n, v)
-                    check(b, n, step, u, 0.0 * alive)
-                elif kind != 2:
-                    Rm = load_R(b, n)
-                    fi, fe = reduced_forces(b, n, Rm)
-                    net = _vars([fe[i] - fi[i] for i in ti.static(range(6))])
+        def stiffness_damping(b, n, i, f, prev: ti.template(), beta, kappa, dt):
+            """Stiffness-proportional damping force of DOF i at node n from the internal force f (or K q) and
+            its value in the last step, ``prev`` (updated): ``beta (f - f_prev)/dt`` (``rayleigh``) or, with
+            ``lowpass``, that force through the first-order low-pass filter ``g += kappa (force - g)``."""
+            fb = beta * (f - prev[b, n, i]) / dt
+            prev[b, n, i] = f
+            if ti.static(prog.lowpass):
+                g = prog.fdamp[b, n, i] + kappa * (fb - prog.fdamp[b, n, i])
+                prog.fdamp[b, n, i] = g
+                fb = g
+            return fb
+
+        @ti.func
+        def settle(b, step):
+            """After the node pass of a step: lanes marked by :func:`check` are stopped (``fail_step``,
+            ``fail_node``), reset to the initial state and frozen."""
+            bad = ti.select(prog.fail_cand[b] < NO_FAILURE, 1.0, 0.0) * prog.alive[b]
+            if bad.max() > 0.0:
+                for i in ti.static(range(W)):
+                    if bad[i] > 0.0:
+                        prog.fail_step[b][i] = step
+                        prog.fail_node[b][i] = prog.fail_cand[b][i]
+                prog.alive[b] = prog.alive[b] * (1.0 - bad)
+                reset(b)
+            for i in ti.static(range(W)):
+                prog.fail_cand[b][i] = NO_FAILURE
+
+        @ti.func
+        def node_large(b, n, t, dt, h, alpha, beta, kappa, alive):
+            """Velocity and position update of node n of block b (and of its rigid-link slaves)."""
+            kind = prog.kind[n]
+            if kind == 3:  # translations only (cable node): no rotation, diagonal mass, no slaves
+                f = node_force(b, n)
+                v = _vars(load3(prog.v, b, n))
+                u = _vars(load3(prog.u, b, n))
+                hd = h * dt * alive
+                for i in ti.static(range(3)):
+                    net = prog.fdead[n, i] + prog.fcorr[n, i] - f[i]
                     if ti.static(with_beta):
-                        for i in ti.static(range(6)):
-                            net[i] -= beta * (fi[i] - prog.fprev[b, n, i]) / dt
-                            prog.fprev[b, n, i] = fi[i]
-                    q = ti.Matrix.zero(ti.f64, 6, W)
-                    qd = ti.Matrix.zero(ti.f64, 6, W)
-                    if ti.static(len(plugins) > 0):
-                        if prog.has_plugin[n] != 0:
-                            q, qd = kinematics_large(b, n, Rm)
+                        net -= stiffness_damping(b, n, i, f[i], prog.fprev, beta, kappa, dt)
+                    v[i] += hd * (prog.minv[n, i, i] * net - alpha * v[i])
+                    u[i] += dt * v[i]
+                store3(prog.u, b, n, u)
+                store3(prog.v, b, n, v)
+                check(b, n, u, 0.0 * alive)
+            elif kind != 2:
+                Rm = load_R(b, n)
+                fi, fe = reduced_forces(b, n, Rm)
+                net = _vars([fe[i] - fi[i] for i in ti.static(range(6))])
+                if ti.static(with_beta):
+                    for i in ti.static(range(6)):
+                        net[i] -= stiffness_damping(b, n, i, fi[i], prog.fprev, beta, kappa, dt)
+                q = ti.Matrix.zero(ti.f64, 6, W)
+                qd = ti.Matrix.zero(ti.f64, 6, W)
+                if ti.static(len(plugins) > 0):
+                    if prog.has_plugin[n] != 0:
+                        q, qd = kinematics_large(b, n, Rm)
+                    for pl in ti.static(plugins):
+                        k = pl._node_map[n]
+                        if k >= 0:
+                            fp = pl.force(b, k, t, q, qd)
+                            for i in ti.static(range(6)):
+                                net[i] += fp[i, :]
+                v = _vars(load3(prog.v, b, n))
+                om = _vars(load3(prog.w, b, n))
+                Rn = [_vars(row) for row in Rm]
+                hd = h * dt * alive
+                if kind == 0:  # unconstrained: body-frame Newton-Euler with the 6x6 rigid-cluster mass
+                    Jb = [[prog.jb[n, i, j] for j in ti.static(range(3))] for i in ti.static(range(3))]
+                    v1, om1, inc, tmax = g_body_velocity(Rm, v, om, net, minv6(n), node_scalar3(prog.mc, n),
+                                                         Jb, alpha, hd, dt)
+                    for i in ti.static(range(3)):
+                        v[i] = v1[i]
+                        om[i] = om1[i]
+                    if tmax.max() < 0.5 * EXP_FAST_ANGLE:
+                        Rx = g_mm(Rm, g_exp_so3(inc, True))
+                        for i, j in ti.static(ti.ndrange(3, 3)):
+                            Rn[i][j] = Rx[i][j]
+                    else:
+                        Rx = g_mm(Rm, g_exp_so3(inc, False))
+                        for i, j in ti.static(ti.ndrange(3, 3)):
+                            Rn[i][j] = Rx[i][j]
+                else:  # constrained: spatial frame, constrained inverse mass at the initial state
+                    v1, om1, inc, tmax = g_constrained_velocity(v, om, net, minv6(n), alpha, hd, dt)
+                    for i in ti.static(range(3)):
+                        v[i] = v1[i]
+                        om[i] = om1[i]
+                    if tmax.max() < 0.5 * EXP_FAST_ANGLE:
+                        Rx = g_mm(g_exp_so3(inc, True), Rm)
+                        for i, j in ti.static(ti.ndrange(3, 3)):
+                            Rn[i][j] = Rx[i][j]
+                    else:
+                        Rx = g_mm(g_exp_so3(inc, False), Rm)
+                        for i, j in ti.static(ti.ndrange(3, 3)):
+                            Rn[i][j] = Rx[i][j]
+                u = _vars(load3(prog.u, b, n))
+                for i in ti.static(range(3)):
+                    u[i] += dt * v[i]
+                store3(prog.u, b, n, u)
+                store3(prog.v, b, n, v)
+                store3(prog.w, b, n, om)
+                store_R(b, n, Rn)
+                if ti.static(len(plugins) > 0):
+                    if prog.has_plugin[n] != 0:
+                        q1, qd1 = kinematics_large(b, n, Rn)
                         for pl in ti.static(plugins):
                             k = pl._node_map[n]
                             if k >= 0:
-                                fp = pl.force(b, k, t, q, qd)
-                                for i in ti.static(range(6)):
-                                    net[i] += fp[i, :]
-                    v = _vars(load3(prog.v, b, n))
-                    om = _vars(load3(prog.w, b, n))
-                    Rn = [_vars(row) for row in Rm]
-                    hd = h * dt * alive
-                    if kind == 0:  # unconstrained: body-frame Newton-Euler with the 6x6 rigid-cluster mass
-                        Jb = [[prog.jb[n, i, j] for j in ti.static(range(3))] for i in ti.static(range(3))]
-                        v1, om1, inc, tmax = g_body_velocity(Rm, v, om, net, minv6(n), node_scalar3(prog.mc, n),
-                                                             Jb, alpha, hd, dt)
-                        for i in ti.static(range(3)):
-                            v[i] = v1[i]
-                            om[i] = om1[i]
-                        if tmax.max() < 0.5 * EXP_FAST_ANGLE:
-                            Rx = g_mm(Rm, g_exp_so3(inc, True))
-                            for i, j in ti.static(ti.ndrange(3, 3)):
-                                Rn[i][j] = Rx[i][j]
-                        else:
-                            Rx = g_mm(Rm, g_exp_so3(inc, False))
-                            for i, j in ti.static(ti.ndrange(3, 3)):
-                                Rn[i][j] = Rx[i][j]
-                    else:  # constrained: spatial frame, constrained inverse mass at the initial state
-                        v1, om1, inc, tmax = g_constrained_velocity(v, om, net, minv6(n), alpha, hd, dt)
-                        for i in ti.static(range(3)):
-                            v[i] = v1[i]
-                            om[i] = om1[i]
-                        if tmax.max() < 0.5 * EXP_FAST_ANGLE:
-                            Rx = g_mm(g_exp_so3(inc, True), Rm)
-                            for i, j in ti.static(ti.ndrange(3, 3)):
-                                Rn[i][j] = Rx[i][j]
-                        else:
-                            Rx = g_mm(g_exp_so3(inc, False), Rm)
-                            for i, j in ti.static(ti.ndrange(3, 3)):
-                                Rn[i][j] = Rx[i][j]
-                    u = _vars(load3(prog.u, b, n))
+                                pl.advance(b, k, t, dt, q, q1, qd1)
+                check(b, n, u, om[0] * om[0] + om[1] * om[1] + om[2] * om[2])
+                for k in range(prog.sl_ptr[n], prog.sl_ptr[n + 1]):
+                    s = prog.sl_idx[k]
+                    r0 = node_scalar3(prog.r0, s)
+                    r = g_mv(Rn, r0)
                     for i in ti.static(range(3)):
-                        u[i] += dt * v[i]
-                    store3(prog.u, b, n, u)
-                    store3(prog.v, b, n, v)
-                    store3(prog.w, b, n, om)
-                    store_R(b, n, Rn)
-                    if ti.static(len(plugins) > 0):
-                        if prog.has_plugin[n] != 0:
-                            q1, qd1 = kinematics_large(b, n, Rn)
-                            for pl in ti.static(plugins):
-                                k = pl._node_map[n]
-                                if k >= 0:
-                                    pl.advance(b, k, t, dt, q, q1, qd1)
-                    check(b, n, step, u, om[0] * om[0] + om[1] * om[1] + om[2] * om[2])
-                    for k in range(prog.sl_ptr[n], prog.sl_ptr[n + 1]):
-                        s = prog.sl_idx[k]
-                        r0 = node_scalar3(prog.r0, s)
-                        r = g_mv(Rn, r0)
-                        for i in ti.static(range(3)):
-                            prog.u[b, s, i] = u[i] + r[i] - r0[i]
-                        store_R(b, s, Rn)
+                        prog.u[b, s, i] = u[i] + r[i] - r0[i]
+                    store_R(b, s, Rn)
+
+        @ti.func
+        def nodes_large(b, step, t, dt, h, alpha, beta, kappa):
+            alive = prog.alive[b]
+            for n in range(N):
+                node_large(b, n, t, dt, h, alpha, beta, kappa, alive)
 
         @ti.func
         def reset_dead_large(b):
@@ -602,7 +675,6 @@ class ExplicitProgram:
                     prog.w[b, n, i] = ti.select(dead, 0.0, prog.w[b, n, i])
                 for i in ti.static(range(9)):
                     prog.R[b, n, i] = ti.select(dead, prog.R0[n, i], prog.R[b, n, i])
-            prog.flag[b] = 0
 
         # ---------------- constant-stiffness geometries ----------------
         @ti.func
@@ -612,58 +684,67 @@ class ExplicitProgram:
             return q, qd
 
         @ti.func
-        def nodes_linear(b, step, t, dt, h, alpha, beta):
+        def node_linear_velocity(b, n, t, dt, h, alpha, beta, kappa, alive):
+            """Velocity update of node n of block b (constant-stiffness geometries)."""
+            if prog.kind[n] != 2:
+                kq = _vars([zero() for _ in ti.static(range(6))])
+                for k in range(prog.kb_ptr[n], prog.kb_ptr[n + 1]):
+                    m = prog.kb_col[k]
+                    qm = [prog.q[b, m, j] for j in ti.static(range(6))]
+                    for i in ti.static(range(6)):
+                        for j in ti.static(range(6)):
+                            kq[i] += prog.kb_val[k, i, j] * qm[j]
+                net = _vars([prog.fdead[n, i] + prog.fcorr[n, i] - prog.f0[n, i] - kq[i]
+                             for i in ti.static(range(6))])
+                if ti.static(with_beta):
+                    for i in ti.static(range(6)):
+                        net[i] -= stiffness_damping(b, n, i, kq[i], prog.kq_prev, beta, kappa, dt)
+                if ti.static(len(plugins) > 0):
+                    q, qd = kinematics_linear(b, n)
+                    for pl in ti.static(plugins):
+                        k = pl._node_map[n]
+                        if k >= 0:
+                            fp = pl.force(b, k, t, q, qd)
+                            for i in ti.static(range(6)):
+                                net[i] += fp[i, :]
+                acc = g_m6v(minv6(n), net)
+                hd = h * dt * alive
+                for i in ti.static(range(6)):
+                    prog.qd[b, n, i] = prog.qd[b, n, i] + hd * (acc[i] - alpha * prog.qd[b, n, i])
+
+        @ti.func
+        def node_linear_position(b, n, t, dt):
+            """Position update of node n of block b (after every node's velocity) and of its slaves."""
+            if prog.kind[n] != 2:
+                q_old = kinematics_linear(b, n)[0]
+                for i in ti.static(range(6)):
+                    prog.q[b, n, i] = prog.q[b, n, i] + dt * prog.qd[b, n, i]
+                if ti.static(len(plugins) > 0):
+                    q1, qd1 = kinematics_linear(b, n)
+                    for pl in ti.static(plugins):
+                        k = pl._node_map[n]
+                        if k >= 0:
+                            pl.advance(b, k, t, dt, q_old, q1, qd1)
+                x = (prog.q[b, n, 0], prog.q[b, n, 1], prog.q[b, n, 2])
+                w2 = prog.qd[b, n, 3] ** 2 + prog.qd[b, n, 4] ** 2 + prog.qd[b, n, 5] ** 2
+                check(b, n, x, w2)
+                for k in range(prog.sl_ptr[n], prog.sl_ptr[n + 1]):
+                    s = prog.sl_idx[k]
+                    th = (prog.q[b, n, 3], prog.q[b, n, 4], prog.q[b, n, 5])
+                    dr = g_cross(th, node_scalar3(prog.r0, s))
+                    for i in ti.static(range(3)):
+                        prog.q[b, s, i] = prog.q[b, n, i] + dr[i]
+                        prog.q[b, s, 3 + i] = th[i]
+                        prog.qd[b, s, i] = prog.qd[b, n, i]
+                        prog.qd[b, s, 3 + i] = prog.qd[b, n, 3 + i]
+
+        @ti.func
+        def nodes_linear(b, step, t, dt, h, alpha, beta, kappa):
             alive = prog.alive[b]
             for n in range(N):
-                if prog.kind[n] != 2:
-                    kq = _vars([zero() for _ in ti.static(range(6))])
-                    for k in range(prog.kb_ptr[n], prog.kb_ptr[n + 1]):
-                        m = prog.kb_col[k]
-                        qm = [prog.q[b, m, j] for j in ti.static(range(6))]
-                        for i in ti.static(range(6)):
-                            for j in ti.static(range(6)):
-                                kq[i] += prog.kb_val[k, i, j] * qm[j]
-                    net = _vars([prog.fdead[n, i] + prog.fcorr[n, i] - prog.f0[n, i] - kq[i]
-                                 for i in ti.static(range(6))])
-                    if ti.static(with_beta):
-                        for i in ti.static(range(6)):
-                            net[i] -= beta * (kq[i] - prog.kq_prev[b, n, i]) / dt
-                            prog.kq_prev[b, n, i] = kq[i]
-                    if ti.static(len(plugins) > 0):
-                        q, qd = kinematics_linear(b, n)
-                        for pl in ti.static(plugins):
-                            k = pl._node_map[n]
-                            if k >= 0:
-                                fp = pl.force(b, k, t, q, qd)
-                                for i in ti.static(range(6)):
-                                    net[i] += fp[i, :]
-                    acc = g_m6v(minv6(n), net)
-                    hd = h * dt * alive
-                    for i in ti.static(range(6)):
-                        prog.qd[b, n, i] = prog.qd[b, n, i] + hd * (acc[i] - alpha * prog.qd[b, n, i])
+                node_linear_velocity(b, n, t, dt, h, alpha, beta, kappa, alive)
             for n in range(N):
-                if prog.kind[n] != 2:
-                    q_old = kinematics_linear(b, n)[0]
-                    for i in ti.static(range(6)):
-                        prog.q[b, n, i] = prog.q[b, n, i] + dt * prog.qd[b, n, i]
-                    if ti.static(len(plugins) > 0):
-                        q1, qd1 = kinematics_linear(b, n)
-                        for pl in ti.static(plugins):
-                            k = pl._node_map[n]
-                            if k >= 0:
-                                pl.advance(b, k, t, dt, q_old, q1, qd1)
-                    x = (prog.q[b, n, 0], prog.q[b, n, 1], prog.q[b, n, 2])
-                    w2 = prog.qd[b, n, 3] ** 2 + prog.qd[b, n, 4] ** 2 + prog.qd[b, n, 5] ** 2
-                    check(b, n, step, x, w2)
-                    for k in range(prog.sl_ptr[n], prog.sl_ptr[n + 1]):
-                        s = prog.sl_idx[k]
-                        th = (prog.q[b, n, 3], prog.q[b, n, 4], prog.q[b, n, 5])
-                        dr = g_cross(th, node_scalar3(prog.r0, s))
-                        for i in ti.static(range(3)):
-                            prog.q[b, s, i] = prog.q[b, n, i] + dr[i]
-                            prog.q[b, s, 3 + i] = th[i]
-                            prog.qd[b, s, i] = prog.qd[b, n, i]
-                            prog.qd[b, s, 3 + i] = prog.qd[b, n, 3 + i]
+                node_linear_position(b, n, t, dt)
 
         @ti.func
         def reset_dead_linear(b):
@@ -672,7 +753,6 @@ class ExplicitProgram:
                 for i in ti.static(range(6)):
                     prog.q[b, n, i] = ti.select(dead, 0.0, prog.q[b, n, i])
                     prog.qd[b, n, i] = ti.select(dead, 0.0, prog.qd[b, n, i])
-            prog.flag[b] = 0
 
         # ---------------- recorders ----------------
         @ti.func
@@ -711,14 +791,26 @@ class ExplicitProgram:
         nodes = nodes_linear if linear else nodes_large
         reset = reset_dead_linear if linear else reset_dead_large
 
+        node_velocity = node_linear_velocity if linear else node_large  # first (or only) node pass
+        NT = self.n_threads
+        REC = 1 if len(recorders) > 0 else 0
+        EA = 0 if linear else CHUNKS_PER_THREAD * NT  # element items of a step
+        NB = CHUNKS_PER_THREAD * NT  # node items of a step (per node pass)
+        A_END = REC + EA  # phase A: record + elements; phase N1: nodes (velocity); N2: positions (linear)
+        N1_END = A_END + NB
+        N2_END = N1_END + (NB if linear else 0)
+        P = N2_END + 1  # + settle
+
         @ti.kernel
         def advance(n_steps: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32, chunk0: ti.i32,
                     record_end: ti.i32):
+            """``blocks`` layout: one thread per case block, the time loop inside."""
             for p in range(B * PAD):
                 if p % PAD == 0:
                     b = p // PAD
                     alpha = prog.alpha[b]
                     beta = prog.beta[b]
+                    kappa = prog.kappa[b]
                     for s in range(n_steps):
                         step = step0 + s
                         if ti.static(len(recorders) > 0):
@@ -728,14 +820,112 @@ class ExplicitProgram:
                         h = 1.0
                         if first != 0 and s == 0:
                             h = 0.5
-                        nodes(b, step, t0 + s * dt, dt, h, alpha, beta)
-                        if prog.flag[b] != 0:
-                            reset(b)
+                        nodes(b, step, t0 + s * dt, dt, h, alpha, beta, kappa)
+                        settle(b, step)
                     if ti.static(len(recorders) > 0):
                         if record_end != 0:
                             record(b, step0 + n_steps, chunk0)
 
-        self.advance = advance
+        @ti.func
+        def phase_start(r):
+            ps = 0
+            if r >= A_END:
+                ps = A_END
+            if r >= N1_END:
+                ps = N1_END
+            if r >= N2_END:
+                ps = N2_END
+            return ps
+
+        @ti.func
+        def work_item(r, s, dt, t0, step0, first, chunk0):
+            """Item r of step s (cooperative layout): the recorders, a strided share of the elements, of
+            the nodes, or the settling of the step."""
+            step = step0 + s
+            h = 1.0
+            if first != 0 and s == 0:
+                h = 0.5
+            t = t0 + s * dt
+            if r < REC:
+                for b in range(B):
+                    record(b, step, chunk0)
+            elif r < A_END:
+                if ti.static(not linear):
+                    c = r - REC
+                    for b in range(B):
+                        for j in range((E - c + EA - 1) // EA):
+                            beam_element(b, c + j * EA)
+                        for j in range((T - c + EA - 1) // EA):
+                            truss_element(b, c + j * EA)
+            elif r < N1_END:
+                c = r - A_END
+                for b in range(B):
+                    alive = prog.alive[b]
+                    for j in range((N - c + NB - 1) // NB):
+                        node_velocity(b, c + j * NB, t, dt, h, prog.alpha[b], prog.beta[b], prog.kappa[b], alive)
+            elif r < N2_END:
+                if ti.static(linear):
+                    c = r - N1_END
+                    for b in range(B):
+                        for j in range((N - c + NB - 1) // NB):
+                            node_linear_position(b, c + j * NB, t, dt)
+            else:
+                for b in range(B):
+                    settle(b, step)
+
+        @ti.kernel
+        def advance_cooperative(n_steps: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32,
+                                chunk0: ti.i32, record_end: ti.i32):
+            """``cooperative`` layout: the threads claim the items of every step in order from a counter; an
+            item starts when every item of the previous phases is done (a completion counter), so a thread
+            that starts late or never only leaves more items to the others (no barrier, no deadlock)."""
+            prog.claim[0] = 0
+            prog.done[0] = 0
+            ti.loop_config(block_dim=1)
+            for tid in range(NT):
+                total = n_steps * P + record_end * REC
+                it = ti.atomic_add(prog.claim[0], 1)
+                while it < total:
+                    s = it // P
+                    r = it % P
+                    start = s * P + phase_start(r)
+                    while ti.atomic_add(prog.done[0], 0) < start:
+                        pass
+                    work_item(r, s, dt, t0, step0, first, chunk0)
+                    ti.atomic_add(prog.done[0], 1)
+                    it = ti.atomic_add(prog.claim[0], 1)
+
+        @ti.kernel
+        def step_parallel(s: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32, chunk0: ti.i32):
+            """``parallel`` layout (GPU): one step, loops over blocks x elements and blocks x nodes."""
+            if ti.static(len(recorders) > 0):
+                for b in range(B):
+                    record(b, step0 + s, chunk0)
+            if ti.static(not linear and E > 0):
+                for b, e in ti.ndrange(B, E):
+                    beam_element(b, e)
+            if ti.static(not linear and T > 0):
+                for b, t in ti.ndrange(B, T):
+                    truss_element(b, t)
+            for b, n in ti.ndrange(B, N):
+                h = 1.0
+                if first != 0 and s == 0:
+                    h = 0.5
+                node_velocity(b, n, t0 + s * dt, dt, h, prog.alpha[b], prog.beta[b], prog.kappa[b], prog.alive[b])
+            if ti.static(linear):
+                for b, n in ti.ndrange(B, N):
+                    node_linear_position(b, n, t0 + s * dt, dt)
+            for b in range(B):
+                settle(b, step0 + s)
+
+        @ti.kernel
+        def record_now(step: ti.i32, chunk0: ti.i32):
+            for b in range(B):
+                record(b, step, chunk0)
+
+        self.advance = {"blocks": advance, "cooperative": advance_cooperative}.get(self.layout)
+        self.step_parallel = step_parallel
+        self.record_now = record_now
 
         if not linear:
             @ti.kernel

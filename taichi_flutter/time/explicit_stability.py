@@ -23,6 +23,14 @@ masses, secondary dead load and rigid-link clusters only lower it):
   (lumped Euler-Bernoulli element, REFERENCES.md);
 * grounded spring: ``sqrt(k/m_node)`` (the node's whole lumped mass).
 
+With the ``lowpass`` damping model (the default of the solver, ``docs/explicit-solver.md``) the stiffness
+damping force passes through the first-order filter ``g(n) = g(n-1) + kappa (beta K v(n-1/2) - g(n-1))``,
+``kappa = 1 - exp(-omega_c dt)``; the modal recursion then has three states ``(x(n), v(n-1/2), g(n-1))``
+(:func:`lowpass_step_matrix`) and its limit (:func:`lowpass_limit`) is found by bisection on the spectral
+radius over the frequencies up to ``omega_max``: about ``2/omega_max / sqrt(1 + beta omega_c)`` (the
+filter's lag adds the stiffness ``beta omega_c K`` to the modes far above the cut-off and damps them with
+``alpha/(2 w) + beta omega_c^2/(2 w)`` only), instead of ``~1/(omega_max xi)`` for ``beta K`` itself.
+
 The bound is conservative (a few per cent to tens of per cent above the assembled ``omega_max``, see
 ``tests/time/test_explicit_stability.py`` where it is checked against power iteration on
 ``M^-1 K``). ``dt="auto"`` takes ``SAFETY`` times the bound's limit: the margin covers stiffening of
@@ -47,8 +55,9 @@ class StabilityBound:
 
     omega_max : rad/s, the bound; which : 'truss 17 axial' etc. (the governing element, user ids)
     dt_undamped : 2 / omega_max
-    xi : (C,) damping ratio of each case at omega_max
+    xi : (C,) damping ratio of each case at omega_max (of the damping model)
     dt_critical : (C,) damped limit per case; dt_limit = min over the cases
+    damping_model : ``rayleigh`` or ``lowpass``; cutoff : (C,) the low-pass cut-off (rad/s; inf: none)
     """
 
     omega_max: float
@@ -56,6 +65,8 @@ class StabilityBound:
     dt_undamped: float
     xi: np.ndarray
     dt_critical: np.ndarray
+    damping_model: str = "rayleigh"
+    cutoff: np.ndarray | None = None
 
     @property
     def dt_limit(self) -> float:
@@ -162,17 +173,71 @@ def gershgorin_frequency_bound(system, K, M) -> tuple[float, str]:
     return float(np.sqrt(row[i])), f"Gershgorin row of {dm.describe(i)}"
 
 
-def stability_bound(system, alpha, beta, truss_axial_force=None, K=None, M=None) -> StabilityBound:
-    """Bound of omega_max and the damped limits for per-case Rayleigh coefficients (C,): Gershgorin on
-    the reduced tangent ``K`` and mass ``M`` when given, else the element bound."""
+DAMPING_MODELS = ("lowpass", "rayleigh")
+
+
+def lowpass_step_matrix(omega, dt: float, alpha, beta, cutoff) -> np.ndarray:
+    """(..., 3, 3) one step of the solver's modal recursion with low-pass stiffness damping, acting on
+    ``(x(n), v(n-1/2), g(n-1))`` (broadcast over ``omega``, ``alpha``, ``beta``, ``cutoff``):
+    ``g(n) = (1-k) g(n-1) + k beta w^2 v(n-1/2)``, ``v(n+1/2) = v(n-1/2) + dt (-w^2 x(n) - g(n) - alpha
+    v(n-1/2))``, ``x(n+1) = x(n) + dt v(n+1/2)``, ``k = 1 - exp(-cutoff dt)`` (``cutoff`` inf: k = 1, the
+    Rayleigh recursion)."""
+    w2 = np.asarray(omega, dtype=float) ** 2
+    alpha, beta, cutoff = (np.asarray(a, dtype=float) for a in (alpha, beta, cutoff))
+    k = -np.expm1(-cutoff * dt)
+    c = 1.0 - dt * alpha - dt * k * beta * w2
+    zero = np.zeros(np.broadcast(w2, alpha, beta, cutoff).shape)
+    one = 1.0 + zero
+    rows = [[one - dt * dt * w2, dt * c, -dt * dt * (1.0 - k)],
+            [-dt * w2, c, -dt * (1.0 - k)],
+            [zero, k * beta * w2, 1.0 - k]]
+    return np.stack([np.stack([a + zero for a in r], axis=-1) for r in rows], axis=-2)
+
+
+def lowpass_limit(omega_max: float, alpha, beta, cutoff, n_grid: int = 96, rel_tol: float = 1e-6) -> np.ndarray:
+    """(C,) largest dt (s) at which every mode up to ``omega_max`` of :func:`lowpass_step_matrix` has
+    spectral radius <= 1 (bisection to ``rel_tol``; frequencies on a log grid from omega_max/1000, the
+    top included). Cases without a filter get the closed form :func:`damped_limit`."""
+    alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
+    beta = np.broadcast_to(np.asarray(beta, dtype=float), alpha.shape)
+    cutoff = np.broadcast_to(np.asarray(cutoff, dtype=float), alpha.shape)
+    xi = alpha / (2.0 * omega_max) + beta * omega_max / 2.0
+    out = damped_limit(omega_max, xi)
+    w = omega_max * np.geomspace(1e-3, 1.0, n_grid)
+    for c in np.flatnonzero(np.isfinite(cutoff) & (beta > 0)):
+        lo, hi = 0.0, 2.0 / omega_max
+        while hi - lo > rel_tol * hi:
+            mid = 0.5 * (lo + hi)
+            rho = np.abs(np.linalg.eigvals(lowpass_step_matrix(w, mid, alpha[c], beta[c], cutoff[c]))).max()
+            lo, hi = (mid, hi) if rho <= 1.0 + 1e-9 else (lo, mid)
+        out[c] = lo
+    return out
+
+
+def stability_bound(system, alpha, beta, truss_axial_force=None, K=None, M=None, damping_model: str = "lowpass",
+                    cutoff=None) -> StabilityBound:
+    """Bound of omega_max and the damped limits for per-case damping coefficients (C,): Gershgorin on
+    the reduced tangent ``K`` and mass ``M`` when given, else the element bound. ``damping_model``:
+    ``lowpass`` (default, as the solver; ``cutoff`` (C,) rad/s, default
+    :func:`taichi_flutter.fem.damping.lowpass_cutoff`) or ``rayleigh`` (``beta K`` unfiltered)."""
+    from taichi_flutter.fem.damping import lowpass_cutoff, lowpass_damping_ratio
+
+    if damping_model not in DAMPING_MODELS:
+        raise ValueError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}")
     if K is not None and M is not None:
         omega, which = gershgorin_frequency_bound(system, K, M)
     else:
         omega, which = element_frequency_bound(system, truss_axial_force)
     alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
-    beta = np.atleast_1d(np.asarray(beta, dtype=float))
-    xi = alpha / (2.0 * omega) + beta * omega / 2.0
-    return StabilityBound(omega, which, 2.0 / omega, xi, damped_limit(omega, xi))
+    beta = np.broadcast_to(np.atleast_1d(np.asarray(beta, dtype=float)), alpha.shape)
+    if damping_model == "rayleigh":
+        xi = alpha / (2.0 * omega) + beta * omega / 2.0
+        return StabilityBound(omega, which, 2.0 / omega, xi, damped_limit(omega, xi), damping_model,
+                              np.full(alpha.shape, np.inf))
+    cut = lowpass_cutoff(alpha, beta) if cutoff is None else np.broadcast_to(np.asarray(cutoff, float), alpha.shape)
+    xi = lowpass_damping_ratio(omega, alpha, beta, cut)
+    return StabilityBound(omega, which, 2.0 / omega, xi, lowpass_limit(omega, alpha, beta, cut), damping_model,
+                          np.array(cut, dtype=float))
 
 
 def power_iteration_omega_max(K, M, tol: float = 1e-10, max_iter: int = 20000, seed: int = 0) -> float:

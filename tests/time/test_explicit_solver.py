@@ -128,7 +128,13 @@ def test_case_alone_equals_case_in_batch(cable_model):
     (1 lane, scalar code) is differently contracted arithmetic (LLVM targets the host CPU, so FMA use differs
     by machine): its round-off, grown over 2000 large-deformation steps, was 2e-12 of the response on the dev
     machine and 1.06e-10 on the CI machine; it is held to 1e-8, still orders below any discretisation
-    error (halving dt changes this response by 6e-4 of its amplitude)."""
+    error (halving dt changes this response by 6e-4 of its amplitude). The 8-lane singles use the batch's
+    kernel layout (``blocks``): a single block would otherwise get the ``cooperative`` layout, another
+    kernel, contracted differently (tests/time/test_explicit_layouts.py). ``damping_model="rayleigh"``: the
+    tolerances above were measured with it; the low-pass model leaves the mesh's highest modes lightly
+    damped instead of overdamped, so the 1-lane round-off, amplified at the first slack/taut switch of a
+    hanger (steps 200-500), reaches 5.7e-8 of the response after 2000 steps (measured, the same in every
+    layout)."""
     C = 16
     amps = np.linspace(0.01, 0.3, C)
     alpha = np.linspace(0.0, 0.05, C)
@@ -136,12 +142,13 @@ def test_case_alone_equals_case_in_batch(cable_model):
     system = StructuralSystem(cable_model)
     modes = modal_analysis(system, 2, state=StructuralState.initial(cable_model),
                            f_ext=system.external_force("dead"))
-    batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta))
+    batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta),
+                           damping_model="rayleigh")
     dt = 0.5 * batch.critical_dt()
     rb = batch.run(2000, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
     for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, 1e-8)):
         one = ExplicitSolver(system, 1, "large-deformation", load_case="dead", rayleigh=(alpha[i], beta[i]),
-                             lanes=lanes)
+                             lanes=lanes, layout="blocks" if lanes else "auto", damping_model="rayleigh")
         r1 = one.run(2000, dt, state=one.initial_state(mode=1, amplitude=amps[i], modes=modes))
         du = rb.state.u[i] - batch.initial.u
         np.testing.assert_allclose(r1.state.u[0] - one.initial.u, du, rtol=0, atol=tol * np.abs(du).max())
@@ -150,7 +157,8 @@ def test_case_alone_equals_case_in_batch(cable_model):
 def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
     """The Gershgorin bound of omega_max is >= sqrt of the largest eigenvalue of M^-1 K (power iteration
     on the reduced tangent at the initial state) and within 1.5x of it (the element bound is >= too); dt above the damped limit
-    (2/omega_max)(sqrt(1 + xi^2) - xi) is refused naming both numbers; dt='auto' = SAFETY x the limit."""
+    (2/omega_max)(sqrt(1 + xi^2) - xi) is refused naming both numbers; dt='auto' = SAFETY x the limit
+    (``damping_model="rayleigh"``: beta K unfiltered, the model this limit is for)."""
     system = StructuralSystem(cable_model)
     st0 = StructuralState.initial(cable_model)
     f = system.external_force("dead")
@@ -158,7 +166,8 @@ def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
     M = system.mass_matrix(st0)
     w_power = power_iteration_omega_max(K, M)
     beta = 2e-4
-    solver = ExplicitSolver(system, 2, "large-deformation", load_case="dead", rayleigh=([0.0, 0.0], [0.0, beta]))
+    solver = ExplicitSolver(system, 2, "large-deformation", load_case="dead", rayleigh=([0.0, 0.0], [0.0, beta]),
+                            damping_model="rayleigh")
     sb = solver.stability()
     assert w_power <= sb.omega_max <= 1.5 * w_power
     assert solver.stability("element").omega_max >= w_power  # the element bound: rigorous too, looser
