@@ -20,8 +20,8 @@ time-step limit: ``docs/explicit-solver.md``. In short:
   tangent does (paper Fig. 17b); by default (``damping_model="lowpass"``) the ``beta`` term passes a
   first-order low-pass filter of cut-off 20 x the higher Rayleigh frequency, so that it no longer sets the
   time step (the two Rayleigh modes keep their ratios exactly);
-* kernel layout chosen automatically: both cores on one case block (``cooperative``) when there are
-  fewer blocks than threads, a thread per block otherwise, one launch per step on CUDA;
+* kernel layouts: a thread per case block (default on a CPU), all threads on every block
+  (``layout="cooperative"``), one launch per step over cases x elements / nodes (default on CUDA);
 * ``dt="auto"``: :data:`~taichi_flutter.time.explicit_stability.SAFETY` x the damped element-bound limit;
   a larger requested ``dt`` is refused.
 
@@ -233,8 +233,8 @@ class ExplicitSolver:
     lanes : SIMD width (cases per block); default 8, or 1 for a single case (no idle lanes)
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
     layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
-        (:data:`~taichi_flutter.time.explicit_kernels.LAYOUTS`); auto: ``parallel`` on CUDA, ``cooperative``
-        on a CPU with more threads than case blocks, else ``blocks``
+        (:data:`~taichi_flutter.time.explicit_kernels.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on a
+        CPU; ``cooperative`` (all threads on every block: a batch of <= 8 cases on several cores) on request
     threads : CPU threads (default: the cores this process may use); the Taichi runtime's own cap applies
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
     rotary_floor : see :func:`taichi_flutter.fem.mass.lumped_mass`
@@ -354,7 +354,10 @@ class ExplicitSolver:
 
             if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda:  # the backend actually running
                 return "parallel"
-            return "cooperative" if (self.n_blocks < self.threads and assembly == "gather") else "blocks"
+            # not "cooperative" for a single block: on the shared, oversubscribed 2-core machine it ran at
+            # 0.3-0.8x of "blocks" (a thread waits whenever its partner is descheduled mid-item); it is
+            # there for a quiet machine (docs/explicit-solver.md)
+            return "blocks"
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be 'auto' or one of {LAYOUTS}, got {layout!r}")
         return layout

@@ -61,8 +61,11 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
 
 
 def test_auto_layout(cable_model):
-    """``auto``: cooperative when there are fewer case blocks than threads, blocks otherwise."""
+    """``auto`` on the CPU: ``blocks`` whatever the number of blocks (``cooperative`` was slower than
+    ``blocks`` on the shared 2-core machine, docs/explicit-solver.md); ``cooperative`` on request."""
     system = StructuralSystem(cable_model)
-    assert ExplicitSolver(system, 8, "linear", threads=2).layout == "cooperative"
+    assert ExplicitSolver(system, 8, "linear", threads=2).layout == "blocks"
     assert ExplicitSolver(system, 16, "linear", threads=2).layout == "blocks"
-    assert ExplicitSolver(system, 16, "linear", threads=1).layout == "blocks"
+    assert ExplicitSolver(system, 8, "linear", threads=2, layout="cooperative").layout == "cooperative"
+    with pytest.raises(ValueError, match="layout must be"):
+        ExplicitSolver(system, 8, "linear", layout="threads")
