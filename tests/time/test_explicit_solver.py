@@ -120,7 +120,12 @@ def test_case_alone_equals_case_in_batch(cable_model):
     times ``s1``, far below ``n c s1``), so they add as a random walk: ``sqrt(n) c s1`` (1.6e-8 with the
     value above). Measured: 2e-12 (development machine), 1.06e-10 (CI machine), 2.9e-10 (AVX-512 Xeon). The
     discretisation error is orders above either: halving dt changes this response by 6e-4 of its
-    amplitude."""
+    amplitude. The 8-lane singles use the batch's kernel
+    layout (``blocks``): a single block could otherwise get the ``cooperative`` layout, another kernel,
+    contracted differently (tests/time/test_explicit_layouts.py). ``damping_model="rayleigh"``: with the
+    low-pass model the mesh's highest modes are lightly damped instead of overdamped, so the 1-lane
+    round-off, amplified at the first slack/taut switch of a hanger (steps 200-500), reaches 5.7e-8 of the
+    response after 2000 steps (measured, the same in every layout)."""
     C = 16
     n_steps = 2000
     amps = np.linspace(0.01, 0.3, C)
@@ -129,13 +134,14 @@ def test_case_alone_equals_case_in_batch(cable_model):
     system = StructuralSystem(cable_model)
     modes = modal_analysis(system, 2, state=StructuralState.initial(cable_model),
                            f_ext=system.external_force("dead"))
-    batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta))
+    batch = ExplicitSolver(system, C, "large-deformation", load_case="dead", rayleigh=(alpha, beta),
+                           damping_model="rayleigh")
     dt = 0.5 * batch.critical_dt()
     rb = batch.run(n_steps, dt, state=batch.initial_state(mode=1, amplitude=amps, modes=modes))
 
     def alone(i, lanes, amplitude):
         one = ExplicitSolver(system, 1, "large-deformation", load_case="dead", rayleigh=(alpha[i], beta[i]),
-                             lanes=lanes)
+                             lanes=lanes, layout="blocks" if lanes else "auto", damping_model="rayleigh")
         r1 = one.run(n_steps, dt, state=one.initial_state(mode=1, amplitude=amplitude, modes=modes))
         return r1.state.u[0] - one.initial.u
 
@@ -150,7 +156,8 @@ def test_case_alone_equals_case_in_batch(cable_model):
 def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
     """The Gershgorin bound of omega_max is >= sqrt of the largest eigenvalue of M^-1 K (power iteration
     on the reduced tangent at the initial state) and within 1.5x of it (the element bound is >= too); dt above the damped limit
-    (2/omega_max)(sqrt(1 + xi^2) - xi) is refused naming both numbers; dt='auto' = SAFETY x the limit."""
+    (2/omega_max)(sqrt(1 + xi^2) - xi) is refused naming both numbers; dt='auto' = SAFETY x the limit
+    (``damping_model="rayleigh"``: beta K unfiltered, the model this limit is for)."""
     system = StructuralSystem(cable_model)
     st0 = StructuralState.initial(cable_model)
     f = system.external_force("dead")
@@ -158,7 +165,8 @@ def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
     M = system.mass_matrix(st0)
     w_power = power_iteration_omega_max(K, M)
     beta = 2e-4
-    solver = ExplicitSolver(system, 2, "large-deformation", load_case="dead", rayleigh=([0.0, 0.0], [0.0, beta]))
+    solver = ExplicitSolver(system, 2, "large-deformation", load_case="dead", rayleigh=([0.0, 0.0], [0.0, beta]),
+                            damping_model="rayleigh")
     sb = solver.stability()
     assert w_power <= sb.omega_max <= 1.5 * w_power
     assert solver.stability("element").omega_max >= w_power  # the element bound: rigorous too, looser
