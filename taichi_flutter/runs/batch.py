@@ -114,14 +114,16 @@ def n_steps_of(spec, dt: float) -> int:
     return n
 
 
-def stability_of(system, state, geometry: str, f_dead, alpha, beta):
+def stability_of(system, state, geometry: str, f_dead, alpha, beta, damping_model: str | None = None):
     """The explicit stability bound (:func:`taichi_flutter.time.explicit_stability.stability_bound`) of cases
-    with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ..."""
+    with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ...
+    ``damping_model``: the solver's (None: its default), which decides how much ``beta K`` shrinks the step."""
     from taichi_flutter.time.explicit_stability import stability_bound
 
     K = stability_stiffness(system, state, geometry, f_dead)
+    model = {} if damping_model is None else {"damping_model": damping_model}
     return stability_bound(system, np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float), K=K,
-                           M=system.mass_matrix(state))
+                           M=system.mass_matrix(state), **model)
 
 
 def default_load_case(model) -> str | None:

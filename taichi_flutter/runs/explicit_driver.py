@@ -51,7 +51,8 @@ def time_step(batch: Batch):
     from taichi_flutter.time.explicit_stability import SAFETY
 
     spec = batch.spec
-    sb = stability_of(batch.system, batch.initial, spec.geometry, batch.f_dead, batch.alpha, batch.beta)
+    sb = stability_of(batch.system, batch.initial, spec.geometry, batch.f_dead, batch.alpha, batch.beta,
+                      spec.damping_model)
     if spec.dt == "auto":
         return sb.dt_auto, sb
     if spec.dt > sb.dt_limit:
@@ -183,12 +184,6 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
 
     bound, omega_bound = state_bounds(model)
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
-    if extra:
-        import inspect
-
-        if "damping_model" not in inspect.signature(ExplicitSolver).parameters:
-            raise UserError(f"{spec.where('damping_model', spec.damping_model)}: this version's explicit solver has "
-                            f"no damping models (leave damping_model out: Rayleigh damping)")
     try:
         solver = ExplicitSolver(system, C, spec.geometry, load_case=batch.load_case, rayleigh=(alpha, beta),
                                 plugins=plugins, recorders=recorders, initial=batch.initial, arch=spec.arch,

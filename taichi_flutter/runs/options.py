@@ -18,7 +18,7 @@ from taichi_flutter.runs.recorders import DOFS, RecorderSpec
 from taichi_flutter.runs.spec import (ARCHS, DEFAULT_AIR_DENSITY, DEFAULT_DAMPING_MODES, DEFAULT_MODES, GEOMETRIES,
                                       IMPLICIT_INTEGRATORS, INTEGRATORS, IntegratorSpec, RunSpec, WindSpec,
                                       check_spec)
-
+from taichi_flutter.time.explicit_stability import DAMPING_MODELS
 
 _UNITS = {"m": (1.0, "m"), "mm": (1e-3, "m"), "rad": (1.0, "rad"), "deg": (np.pi / 180.0, "rad")}
 _QTY = re.compile(r"^\s*([-+0-9.eE:]+?)\s*(mm|m|deg|rad)\s*$")
@@ -29,7 +29,7 @@ BATCH_OPTIONS = {"model": None, "geometry": "large-deformation", "duration": Non
                  "rho": DEFAULT_AIR_DENSITY, "frozen_amplitude": None, "record": None, "load_case": None,
                  "modes": DEFAULT_MODES, "checkpoint_every": None, "arch": "cpu", "integrator": "explicit",
                  "newmark_gamma": None, "newmark_beta": None, "hht_alpha": None, "rho_inf": None, "newton": None,
-                 "predictor": None}
+                 "predictor": None, "damping_model": None}
 
 
 def register_batch_options(p):
@@ -56,6 +56,10 @@ def register_batch_options(p):
                    help="the two modes of --damping (labels or 1-based numbers; default V-S-1,T-S-1)")
     p.add_argument("--rayleigh", default=None, metavar="ALPHA,BETA",
                    help="Rayleigh coefficients alpha (1/s) and beta (s) directly, instead of --damping")
+    p.add_argument("--damping-model", default=None, choices=DAMPING_MODELS,
+                   help="how the explicit solver applies the Rayleigh stiffness term: lowpass (default: beta K v "
+                        "through a first-order low-pass filter, so the time step stays the undamped one) or "
+                        "rayleigh (beta K v as it is: the step shrinks with beta; docs/explicit-solver.md)")
     p.add_argument("--rf", default=None, metavar="RF.toml",
                    help="rational-function aerodynamic model: self-excited forces on the deck (needs --speeds)")
     p.add_argument("--speeds", default=None, help="mean wind speeds (m/s): start:stop:step or a comma list; one "

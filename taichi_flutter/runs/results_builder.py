@@ -161,6 +161,7 @@ def explicit_results(batch: Batch, solver, recorders, dt: float, n_steps: int, s
         "equilibrated": bool(solver.info.get("equilibrated", False)),
         "memory_device_bytes": int(sum(v for k, v in solver.memory_bytes(0).items() if not k.endswith("_history"))),
         "resumed_from_time": resumed_from,
+        "damping_model": solver.damping_model,  # the model the solver ran (the spec may leave it to the default)
     })
     attrs.update(timing.extra)
     cases = case_columns(batch)

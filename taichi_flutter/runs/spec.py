@@ -285,8 +285,12 @@ def check_spec(spec: RunSpec) -> RunSpec:
                         f"the flutter-branch motions, written by `taichi-flutter study`)")
     if (spec.start_motions is None) != (spec.start_motions_sha256 is None):
         raise UserError(f"{w('start_motions', spec.start_motions)}: give start_motions with start_motions_sha256")
-    if spec.damping_model is not None and not spec.damping_model.strip():
-        raise UserError(f"{w('damping_model', spec.damping_model)}: empty")
+    if spec.damping_model is not None:
+        from taichi_flutter.time.explicit_stability import DAMPING_MODELS
+
+        if spec.damping_model not in DAMPING_MODELS:
+            raise UserError(f"{w('damping_model', spec.damping_model)}: unknown damping model (use "
+                            f"{', '.join(DAMPING_MODELS)}; docs/explicit-solver.md)")
     return spec
 
 

@@ -52,6 +52,19 @@ def test_options_and_their_spec_give_identical_records(tmp_path):
     assert ra.attrs["dt"] == rb.attrs["dt"] and ra.attrs["n_cases"] == 2
 
 
+def test_damping_model_option_is_carried_by_the_spec_to_the_solver(tmp_path):
+    """``--damping-model rayleigh`` is a spec field (and changes the spec hash); the results file names the
+    model the solver ran with; without the option the spec leaves it to the solver's default."""
+    default, rayleigh = tmp_path / "default.toml", tmp_path / "rayleigh.toml"
+    assert main(options("--write-spec", str(default))) == 0
+    assert main(options("--damping-model", "rayleigh", "--write-spec", str(rayleigh))) == 0
+    a, b = load_spec(default), load_spec(rayleigh)
+    assert a.damping_model is None and b.damping_model == "rayleigh" and a.sha256() != b.sha256()
+    out = tmp_path / "rayleigh.h5"
+    assert main(["run", "--spec", str(rayleigh), "-o", str(out), "--quiet"]) == 0
+    assert read_results(out).attrs["damping_model"] == "rayleigh"
+
+
 def test_implicit_options_and_their_spec_give_identical_records(tmp_path):
     """The same for an implicit integrator (HHT, its parameters in the spec; cases in this process)."""
     spec_file = tmp_path / "hht.toml"
@@ -152,6 +165,7 @@ BAD = [
     ('start = "perturbation"', 'start = "lco"', ["cases[0]", "start 'lco' needs start_motions"]),
     ('modes = 20', 'modes = 20\nstart_motions = "none.npz"\nstart_motions_sha256 = "x"',
      ["start_motions = 'none.npz'", "no such file"]),
+    ('modes = 20', 'modes = 20\ndamping_model = "viscous"', ["damping_model = 'viscous'", "unknown damping model"]),
 ]
 
 
