@@ -111,9 +111,13 @@ def run(args) -> int:
                         "time_domain": {"growth_rate_history": out["history"], "note": out.get("note", "")},
                         "pk_critical_speed": res.critical_speed})
     write_json(args.json, payload)
-    cs = payload["critical_speed"]
-    print(f"critical speed: {'none in range' if cs is None else f'{cs:.4f} m/s'}"
-          + ("" if payload["critical_frequency"] is None else f", frequency {payload['critical_frequency']:.4f} Hz"))
+    if args.method == "pk":
+        print(res.describe())
+    else:
+        cs = payload["critical_speed"]
+        print(f"time domain: critical speed {'none in range' if cs is None else f'{cs:.4f} m/s'}"
+              + ("" if payload["critical_frequency"] is None else f", frequency {payload['critical_frequency']:.4f} Hz")
+              + f" (p-k: {res.describe()})")
     return 0
 
 

@@ -15,7 +15,9 @@ p-k method: at speed U and trial frequency w the harmonic aerodynamic matrix A(w
 K = B w / U, is split into stiffness Re A and damping Im A / w; the eigenvalue s of
 M s^2 + (C - Im A / w) s + (K - Re A) nearest the branch gives the next w = Im s, until converged.
 Damping ratio xi = -Re s / |s|; at xi = 0 the solution is exact harmonic flutter. Branches are followed
-from the structural modes at the lowest speed by eigenvector MAC and frequency.
+by eigenvector MAC and frequency from the structural modes near still air, whatever speeds are asked
+(:func:`tracking_grid`), and the sweep says whether it found flutter in the range, none, or a branch
+already unstable at its lowest speed (``status``).
 """
 
 from __future__ import annotations
@@ -185,21 +187,34 @@ def structural_modes(section: Section):
     return np.sqrt(w2.real[order]), V[:, order].real
 
 
+#: status words of a flutter sweep (JSON ``status`` and the printed line of ``section-flutter``)
+FLUTTER = "flutter"                        # a zero-damping crossing inside the speed range
+DIVERGENCE = "divergence"                  # no flutter below the static divergence speed, in the range
+STABLE = "stable"                          # every branch damped throughout the range
+UNSTABLE_FROM_START = "unstable_from_start"  # a branch already negative at the lowest speed
+
+
 @dataclass
 class FlutterResult:
     speeds: np.ndarray  # (n_U,) m/s
-    frequency: np.ndarray  # (n_branches, n_U) Hz (nan where undefined)
-    damping: np.ndarray  # (n_branches, n_U) damping ratio
+    frequency: np.ndarray  # (n_branches, n_U) Hz (nan where undefined; 0 where overdamped)
+    damping: np.ndarray  # (n_branches, n_U) damping ratio (1 where overdamped: a real root)
     critical_speed: float | None
     critical_frequency: float | None  # Hz
     critical_branch: int | None
     branch_names: list
+    status: str = STABLE
+    crossing_below_range: float | None = None  # m/s: the crossing met on the way up from still air
+    divergence_speed: float | None = None  # m/s, static torsional divergence (closed form)
 
     def to_json(self) -> dict:
         return {
+            "status": self.status,
             "critical_speed": self.critical_speed,
             "critical_frequency": self.critical_frequency,
             "critical_branch": self.critical_branch,
+            "crossing_below_range": self.crossing_below_range,
+            "divergence_speed": self.divergence_speed,
             "branches": [
                 {"name": self.branch_names[j], "speed": self.speeds,
                  "frequency": self.frequency[j], "damping_ratio": self.damping[j]}
@@ -207,69 +222,189 @@ class FlutterResult:
             ],
         }
 
+    def describe(self) -> str:
+        """One line: the status word, then the critical speed or why there is none."""
+        lo, hi = self.speeds[0], self.speeds[-1]
+        if self.status == FLUTTER:
+            return (f"{FLUTTER}: critical speed {self.critical_speed:.4f} m/s, frequency "
+                    f"{self.critical_frequency:.4f} Hz ({self.branch_names[self.critical_branch]} branch)")
+        div = "" if self.divergence_speed is None else f"; static divergence at {self.divergence_speed:.4f} m/s"
+        if self.status == DIVERGENCE:
+            return f"{DIVERGENCE}: no flutter from {lo:g} m/s up to the static divergence speed{div}"
+        if self.status == UNSTABLE_FROM_START:
+            j = int(np.nanargmin(self.damping[:, 0]))
+            below = ("" if self.crossing_below_range is None else
+                     f"; zero damping at {self.crossing_below_range:.4f} m/s on the way up from still air")
+            what = ("statically divergent" if self.frequency[j, 0] == 0 else
+                    f"already at {100 * self.damping[j, 0]:.3g} % damping")
+            return (f"{UNSTABLE_FROM_START}: the {self.branch_names[j]} branch is {what} at {lo:g} m/s: the "
+                    f"critical speed is below the range{below}{div}")
+        return f"{STABLE}: every branch damped from {lo:g} to {hi:g} m/s{div}"
+
+
+#: lead-in and refinement of the internal speed grid: consecutive speeds differ by at most this ratio
+MAX_SPEED_RATIO = 1.05
+#: lowest reduced velocity U / (f_h B) of the lead-in for closed-form aerodynamics (near still air)
+LEAD_IN_VR = 0.1
+
+
+def tracking_grid(section: Section, aero, speeds) -> tuple[np.ndarray, np.ndarray]:
+    """Internal speed grid of the branch continuation and the indices of ``speeds`` in it.
+
+    The branches start from the still-air structural modes, which only hold near U = 0: the grid starts
+    at the lowest speed the aerodynamic model is defined at for both modes (a table's lowest reduced
+    velocity at the higher frequency; U / (f_h B) = 0.1 for closed forms) when that is below ``speeds``,
+    and every step is at most 5 % of the speed, so no branch jumps onto the other between two of the
+    user's speeds, whatever grid they give."""
+    w0, _ = structural_modes(section)
+    rng = getattr(aero, "Vr_range", None)
+    if rng is not None:
+        U0 = rng[0] * w0.max() / (2 * np.pi) * section.B * 1.01
+    else:
+        U0 = LEAD_IN_VR * section.fh * section.B
+    pts = [float(U) for U in speeds]
+    if U0 < pts[0] / MAX_SPEED_RATIO:
+        n = int(np.ceil(np.log(pts[0] / U0) / np.log(MAX_SPEED_RATIO)))
+        pts = list(U0 * (pts[0] / U0) ** (np.arange(n) / n)) + pts
+    grid = [pts[0]]
+    for U in pts[1:]:
+        n = max(1, int(np.ceil(np.log(U / grid[-1]) / np.log(MAX_SPEED_RATIO) - 1e-9)))
+        grid.extend(grid[-1] * (U / grid[-1]) ** (np.arange(1, n) / n))
+        grid.append(U)
+    grid = np.array(grid)
+    idx = np.searchsorted(grid, np.asarray(speeds, dtype=float) - 1e-12 * np.asarray(speeds))
+    return grid, idx
+
+
+def _track(section, aero, grid, amplitude):
+    """Both branches along ``grid`` by continuation from the structural modes; (2, n) lists of (s, vec)
+    or None where the p-k iteration has no fixed point. Where the two land on one root, the branch that
+    moved more is re-solved in finer steps; if it still lands there it is left undefined at that speed and
+    continues from its last own value."""
+    w0, V0 = structural_modes(section)
+    states = [[None] * len(grid) for _ in range(2)]
+    seed = [(1j * w0[j], V0[:, j].astype(complex), None) for j in range(2)]
+    for i, U in enumerate(grid):
+        new = []
+        for j in range(2):
+            sp, v, Up = seed[j]
+            new.append(pk_solve(section, aero, U, sp, v, amplitude) if Up is None
+                       else _continue(section, aero, Up, U, sp, v, amplitude))
+        (s0, _), (s1, _) = new
+        if np.isfinite(s0) and np.isfinite(s1) and abs(s0 - s1) <= 1e-6 * abs(s0):
+            moved = [abs(new[j][0] - seed[j][0]) / abs(seed[j][0]) for j in range(2)]
+            jb = int(np.argmax(moved))
+            sp, v, Up = seed[jb]
+            s, vec = (np.nan + 0j, v) if Up is None else _continue(section, aero, Up, U, sp, v, amplitude, depth=-3)
+            if np.isfinite(s) and abs(s - new[1 - jb][0]) <= 1e-6 * abs(s):
+                s = np.nan + 0j
+            new[jb] = (s, vec)
+        for j in range(2):
+            s, vec = new[j]
+            if np.isfinite(s):
+                states[j][i] = (s, vec)
+                seed[j] = (s, vec, U)
+            elif np.isfinite(new[1 - j][0]):
+                s_real = overdamped_root(section, aero, U, amplitude)
+                if s_real is not None:  # the heavily damped branch turned aperiodic: xi = +-1, f = 0
+                    states[j][i] = (s_real, vec)
+    return states
+
+
+def overdamped_root(section: Section, aero, U, amplitude=None):
+    """The slowest real (non-oscillatory) eigenvalue at speed U in the quasi-steady limit (reduced
+    frequency 1e-3 of the lower mode's), or None unless there are exactly two real eigenvalues (the other
+    branch being the oscillatory pair) or where the aerodynamic model is undefined there. A heavily damped
+    branch whose p-k iteration loses its oscillatory fixed point ends here; past static divergence the
+    slowest real root is positive (damping ratio -1)."""
+    M, C, K = section.structural_matrices()
+    omega = 1e-3 * structural_modes(section)[0].min()
+    try:
+        A = aero_matrix(section, aero, U, omega, amplitude)
+    except ValueError:
+        return None
+    Minv = np.linalg.inv(M)
+    S = np.block([[np.zeros((2, 2)), np.eye(2)], [-Minv @ (K - A.real), -Minv @ (C - A.imag / omega)]])
+    lam = np.linalg.eigvals(S)
+    real = lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real
+    return complex(real.max()) if real.size == 2 else None  # the other branch is the oscillatory pair
+
+
+def divergence_speed(section: Section, aero) -> float | None:
+    """Static torsional divergence speed (m/s) of the 2-DOF section, closed form, or None (no divergence:
+    the steady moment slope about the elastic axis is not positive, or the model gives no static slopes).
+
+    Steady aerodynamics add no stiffness in heave and the moment about the elastic axis
+    q (B^2 dC_M/dalpha + a b B dC_L/dalpha) alpha (q = rho U^2 / 2, B-based slopes, lift at mid-chord
+    a b ahead of the elastic axis), so the static stiffness matrix is triangular and its determinant
+    vanishes at I w_a^2 = q (B^2 dC_M/dalpha + a b B dC_L/dalpha). Flat plate, a = 0: U_D^2 = I w_a^2 /
+    (pi rho b^2)."""
+    slopes = getattr(aero, "static_slopes", lambda: (None, None))()
+    if slopes[0] is None or slopes[1] is None:
+        return None
+    dCL, dCM = slopes
+    e = section.B**2 * dCM + section.a * section.b * section.B * dCL
+    if not e > 0:
+        return None
+    return float(np.sqrt(2 * section.I * (2 * np.pi * section.fa) ** 2 / (section.rho * e)))
+
 
 def flutter_analysis(section: Section, aero, speeds, amplitude=None) -> FlutterResult:
-    """p-k sweep over ``speeds`` (ascending, m/s) and critical speed (first zero of a branch's damping,
-    refined by Brent's method between the bracketing speeds)."""
+    """p-k sweep over ``speeds`` (ascending, m/s), the critical speed (first zero of a branch's damping,
+    refined by Brent's method) and the status (:data:`FLUTTER`, :data:`STABLE`,
+    :data:`UNSTABLE_FROM_START`, :data:`DIVERGENCE`). The branches are followed on :func:`tracking_grid` (from near still
+    air, in steps of at most 5 %) and reported at ``speeds``."""
     speeds = np.asarray(speeds, dtype=float)
     if speeds.ndim != 1 or len(speeds) < 1 or np.any(np.diff(speeds) <= 0) or speeds[0] <= 0:
         raise ValueError(f"speeds must be positive and strictly ascending (got {speeds[:5]}...)")
-    w0, V0 = structural_modes(section)
+    _, V0 = structural_modes(section)
     nb = 2
-    freq = np.full((nb, len(speeds)), np.nan)
-    damp = np.full((nb, len(speeds)), np.nan)
-    states = [[None] * len(speeds) for _ in range(nb)]
-    names = []
-    for j in range(nb):
-        names.append("heave" if abs(V0[0, j]) / section.b > abs(V0[1, j]) else "torsion")
-        sp, v, Up = 1j * w0[j], V0[:, j].astype(complex), None
-        for i, U in enumerate(speeds):
-            if Up is None:
-                s, vec = pk_solve(section, aero, U, sp, v, amplitude)
-            else:
-                s, vec = _continue(section, aero, Up, U, sp, v, amplitude)
-            if np.isnan(s):
-                continue
-            freq[j, i] = s.imag / (2 * np.pi)
-            damp[j, i] = damping_ratio(s)
-            states[j][i] = (s, vec)
-            sp, v, Up = s, vec, U
+    grid, idx = tracking_grid(section, aero, speeds)
+    states = _track(section, aero, grid, amplitude)
+    names = ["heave" if abs(V0[0, j]) / section.b > abs(V0[1, j]) else "torsion" for j in range(nb)]
     if names[0] == names[1]:
         names = ["branch-1", "branch-2"]
-    # a branch that lost its own fixed point (past coalescence) may land on the other one: drop it there
-    last = [None, None]
-    for i in range(len(speeds)):
-        if states[0][i] is not None and states[1][i] is not None:
-            s0, s1 = states[0][i][0], states[1][i][0]
-            if abs(s0 - s1) <= 1e-6 * abs(s0):
-                jump = [abs(states[j][i][0] - last[j]) if last[j] is not None else 0.0 for j in range(2)]
-                jb = int(np.argmax(jump))
-                states[jb][i] = None
-                freq[jb, i] = damp[jb, i] = np.nan
-        for j in range(2):
-            if states[j][i] is not None:
-                last[j] = states[j][i][0]
-    crit = (None, None, None)
+    fg = np.full((nb, len(grid)), np.nan)
+    dg = np.full((nb, len(grid)), np.nan)
     for j in range(nb):
-        d = damp[j]
-        for i in range(len(speeds) - 1):
-            if np.isfinite(d[i]) and np.isfinite(d[i + 1]) and d[i] > 0 >= d[i + 1]:
+        for i, st in enumerate(states[j]):
+            if st is not None:
+                fg[j, i] = st[0].imag / (2 * np.pi)
+                dg[j, i] = damping_ratio(st[0])
+    crossings = []  # (U, frequency, branch)
+    for j in range(nb):
+        d = dg[j]
+        for i in range(len(grid) - 1):
+            if np.isfinite(d[i]) and np.isfinite(d[i + 1]) and d[i] > 0 >= d[i + 1] and fg[j, i] > 0:
                 s_i, v_i = states[j][i]
 
-                def xi_of(U, s_i=s_i, v_i=v_i, U_i=speeds[i]):
+                def xi_of(U, s_i=s_i, v_i=v_i, U_i=grid[i]):
                     s, _ = _continue(section, aero, U_i, U, s_i, v_i, amplitude)
                     return damping_ratio(s)
 
                 try:
-                    Uc = speeds[i + 1] if d[i + 1] == 0 else brentq(
-                        xi_of, speeds[i], speeds[i + 1], xtol=1e-9 * speeds[i], rtol=1e-11)
+                    Uc = grid[i + 1] if d[i + 1] == 0 else brentq(
+                        xi_of, grid[i], grid[i + 1], xtol=1e-9 * grid[i], rtol=1e-11)
                 except ValueError:  # no continuous crossing (branch jump): not a flutter point
                     continue
-                s, _ = _continue(section, aero, speeds[i], Uc, s_i, v_i, amplitude)
-                if crit[0] is None or Uc < crit[0]:
-                    crit = (float(Uc), float(s.imag / (2 * np.pi)), j)
-                break
-    return FlutterResult(speeds, freq, damp, crit[0], crit[1], crit[2], names)
+                s, _ = _continue(section, aero, grid[i], Uc, s_i, v_i, amplitude)
+                crossings.append((float(Uc), float(s.imag / (2 * np.pi)), j))
+    d_first = dg[:, idx[0]]
+    below = [c for c in crossings if c[0] < speeds[0]]
+    inside = sorted(c for c in crossings if speeds[0] <= c[0] <= speeds[-1])
+    crit, below_U = (None, None, None), None
+    U_div = divergence_speed(section, aero)
+    if np.any(d_first < 0):
+        status = UNSTABLE_FROM_START
+        below_U = min(c[0] for c in below) if below else None
+    elif inside and (U_div is None or inside[0][0] <= U_div):
+        status, crit = FLUTTER, inside[0]
+    elif U_div is not None and speeds[0] <= U_div <= speeds[-1]:
+        status = DIVERGENCE
+    else:
+        status = STABLE
+    return FlutterResult(speeds, fg[:, idx], dg[:, idx], crit[0], crit[1], crit[2], names, status, below_U,
+                         U_div)
 
 
 def default_speeds(section: Section, aero, n: int = 80) -> np.ndarray:
