@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from taichi_flutter.errors import UserError
+from taichi_flutter.errors import RunInterrupted, UserError
 
 COMMANDS = (
     "build",
@@ -50,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ModelError) as exc:
         print(f"taichi-flutter {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except RunInterrupted as exc:
+        print(f"taichi-flutter {args.command}: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"taichi-flutter {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

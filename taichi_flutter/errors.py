@@ -11,3 +11,8 @@ from __future__ import annotations
 
 class UserError(Exception):
     """Bad input or environment, named in one line (file, field, value): exit code 2, no traceback."""
+
+
+class RunInterrupted(Exception):
+    """SIGINT stopped a command: the message says where it stopped and how to go on (the last checkpoint,
+    ``--resume`` / ``--reuse``); the command line prints it as one line and exits with code 130."""

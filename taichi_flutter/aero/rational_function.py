@@ -187,6 +187,39 @@ class FitReport:
         return out
 
 
+#: a fit is flagged when its worst FD error (RMS error / max |data| of one FD at one level) exceeds this
+MAX_FD_ERROR = 0.05
+#: ... or when its flutter speed differs from the raw FDs' by more than this (relative), or has none
+MAX_FLUTTER_DIFFERENCE = 0.02
+
+
+def fit_warnings(report: FitReport | None, flutter_check=None) -> list[str]:
+    """One line per level whose fit is poor: the worst FD error above :data:`MAX_FD_ERROR` (with the lags
+    at their bounds; ``report`` None: an RF file, no fit report) and (``flutter_check``:
+    :func:`taichi_flutter.frequency.section.rf_flutter_check`) a flutter speed of the RF model off the raw
+    FDs' by more than :data:`MAX_FLUTTER_DIFFERENCE`, or missing."""
+    out = []
+    for lv in (report.levels if report is not None else []):
+        where = "" if lv.amplitude is None else f"level {np.rad2deg(lv.amplitude):.4g} deg: "
+        name, err = max(lv.fd_errors.items(), key=lambda kv: kv[1]["rms_rel"])
+        if err["rms_rel"] > MAX_FD_ERROR:
+            bound = f", {len(lv.lags_at_bound)} lags at their bounds" if lv.lags_at_bound else ""
+            out.append(f"{where}poor RF fit: {name} error {100 * err['rms_rel']:.1f} % of its largest value "
+                       f"(limit {100 * MAX_FD_ERROR:g} %){bound}")
+    for chk in flutter_check or []:
+        where = "" if chk["amplitude_deg"] is None else f"level {chk['amplitude_deg']:.4g} deg: "
+        if chk["critical_speed_fd"] is None:
+            continue
+        if chk["critical_speed_rf"] is None:
+            out.append(f"{where}the RF model has no flutter in the check's range, the FDs flutter at "
+                       f"{chk['critical_speed_fd']:.4g} m/s")
+        elif abs(chk["relative_difference"]) > MAX_FLUTTER_DIFFERENCE:
+            out.append(f"{where}RF flutter speed {chk['critical_speed_rf']:.4g} m/s vs {chk['critical_speed_fd']:.4g} "
+                       f"m/s of the FDs ({100 * chk['relative_difference']:+.1f} %, limit "
+                       f"{100 * MAX_FLUTTER_DIFFERENCE:g} %)")
+    return out
+
+
 def _design(K, lags, use_A1, use_A3):
     """Real design matrix (2 n_K, n_unknowns) of Q(iK) for fixed lags; columns [A1?, A2, A3?, A_n...]."""
     s = 1j * K

@@ -58,7 +58,9 @@ def plot_fit(table, rf, out_dir, convention="B-down", max_levels=5):
 
 def run(args) -> int:
     from taichi_flutter.aero.fd import FDTable
-    from taichi_flutter.aero.rational_function import fit_rf, save_rf_toml
+    import sys
+
+    from taichi_flutter.aero.rational_function import fit_rf, fit_warnings, save_rf_toml
     from taichi_flutter.frequency.section import reference_section, rf_flutter_check
 
     table = load_aero(args.fd)
@@ -71,7 +73,7 @@ def run(args) -> int:
     if args.lags < 0:
         raise _user_error(f"--lags {args.lags}: must be >= 0")
     try:
-        rf, report = fit_rf(table, n_lags=args.lags, lag_layout="shared" if args.shared_lags else "level",
+        rf, report = fit_rf(table, n_lags=args.lags, lag_layout=args.lag_layout,
                             use_A3=args.A3, lag_bounds=(lo, hi),
                             constraints="none" if args.no_constraints else "quasi-steady")
     except ValueError as exc:
@@ -84,6 +86,7 @@ def run(args) -> int:
     summary["reference_section"] = section.to_dict()
     summary["flutter_check"] = rf_flutter_check(section, rf, table)
     summary["rf_file"] = str(args.output)
+    summary["warnings"] = fit_warnings(report, summary["flutter_check"])
     if args.plot:
         summary["plot"] = plot_fit(table, rf, args.plot)
     write_json(args.json, summary)
@@ -94,6 +97,8 @@ def run(args) -> int:
         print(f"{amp}worst FD {worst[0]} rms/max {worst[1]['rms_rel']:.2e}  lags at bound: "
               f"{len(lv['lags_at_bound'])}  U_cr FD {chk['critical_speed_fd']}  RF {chk['critical_speed_rf']}"
               + ("" if rel is None else f" ({100 * rel:+.3f} %)"))
+    for w in summary["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     return 0
 
 
@@ -102,8 +107,14 @@ def register(subparsers):
     p.add_argument("fd", help="FD table (.csv, docs/aero-data.md)")
     p.add_argument("-o", "--output", required=True, help="RF coefficient file to write (.toml)")
     p.add_argument("--lags", type=int, default=2, help="number of lag terms (2: m = 5 in the paper)")
-    p.add_argument("--shared-lags", action="store_true", help="one set of lags for all levels and components")
-    p.add_argument("--A3", action="store_true", help="fit the acceleration (apparent-mass) term A3")
+    p.add_argument("--lag-layout", choices=("shared", "level"), default="shared",
+                   help="shared (default): one set of lags for all levels and components; level: lags per level "
+                        "and component")
+    p.add_argument("--shared-lags", dest="lag_layout", action="store_const", const="shared",
+                   help="the same as --lag-layout shared (the default)")
+    p.add_argument("--A3", action=__import__("argparse").BooleanOptionalAction, default=True,
+                   help="fit the acceleration (apparent-mass) term A3 (default: on; --no-A3 holds it at zero, as "
+                        "the paper)")
     p.add_argument("--lag-bounds", default="0.02:5.0", help="B-based lag bounds lo:hi")
     p.add_argument("--no-constraints", action="store_true", help="free A1 (no quasi-steady constraints, Eq. 37)")
     p.add_argument("--plot", default=None, help="write rf_fit.png into this folder")

@@ -427,9 +427,18 @@ def prepare(args) -> Setup:
 
 
 def run(args):
+    from taichi_flutter.io.output_guard import RunGuard
+
+    with RunGuard(files=[(args.output, "-o"), (args.json, "--json")], resume_hint="--resume") as guard:
+        return _run(args, guard)
+
+
+def _run(args, guard):
     t_wall0 = time.perf_counter()
     log = (lambda *a: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr))
     setup = prepare(args)
+    guard.remove_stale_tmp(setup.out)
+    guard.remove_stale_tmp(setup.ckpt_path)
     if setup.scheme is not None:
         from taichi_flutter.commands.run_implicit import run_implicit
 
@@ -470,6 +479,10 @@ def run(args):
     # --- recorders and plug-ins ------------------------------------------------------------------
     specs = records if records is not None else _default_records(model, deck)
     recorders = [_make_recorder(Recorder, s, model, deck, dt, system.dofs.master_of) for s in specs]
+    history = sum(r.nbytes(C, n_steps) for r in recorders)
+    reduce = "record fewer nodes or dofs (--record nodes=...,dofs=...), a larger every=, or a shorter --duration"
+    guard.check_memory(history, "recorder histories", reduce)
+    guard.check_disk(out, history, "the results file", reduce)
     plugins, rf_sha = [], None
     if args.rf is not None:
         plugins = [_wind_plugin(model, args, setup, initial.u)]
@@ -502,6 +515,7 @@ def run(args):
                        f"{args.duration}: give a --duration of at least that")
         wall_before = float(prev.attrs.get("wall_s_total", 0.0))
         resumed_from = float(ckpt["state"].t)
+        guard.checkpointed(ckpt_path, resumed_from)
 
     # --- solver ------------------------------------------------------------------------------------
     try:
@@ -561,11 +575,14 @@ def run(args):
         for name, rd in res.recorders.items():
             keep = (S + rd.every - 1) // rd.every  # samples of steps < S (the next run records step S)
             rd.t, rd.data = rd.t[:keep], rd.data[:, :keep]
-        write_checkpoint(ckpt_path, res, solver.checkpoint(), config)
+        with guard.writing(ckpt_path, "checkpoint"):
+            write_checkpoint(ckpt_path, res, solver.checkpoint(), config)
+            guard.checkpointed(ckpt_path, S * dt)
         n_ckpt[0] += 1
 
     def callback(slv, done, total):
         bar.update(step0 + done)
+        guard.time = (step0 + done) * dt
         if ck_steps and step0 + done >= next_ck[0] and step0 + done < n_steps:
             checkpoint()
             while next_ck[0] <= step0 + done:
@@ -582,7 +599,8 @@ def run(args):
     if ck_steps:
         checkpoint()  # the final state: a later --resume with a longer --duration extends the run
     res = snapshot(True)
-    write_results(out, res)
+    with guard.writing(out, "results"):
+        write_results(out, res)
 
     # --- report ------------------------------------------------------------------------------------
     for pl in plugins:
@@ -596,7 +614,8 @@ def run(args):
               f"({res.attrs['case_steps_per_s']:.4g} case-steps/s; compile {solver.info.get('compile_s', 0):.1f} s); "
               f"{len(insts)} unstable; results {out}")
     summary = _summary(res, out, ckpt_path if ck_steps else None, n_ckpt[0])
-    write_json(args.json, summary)
+    with guard.writing(args.json or out, "JSON summary"):
+        write_json(args.json, summary)
     solver.close()
     return 0
 

@@ -6,6 +6,8 @@ Keys of the JSON output: ``docs/aero-cli.md``.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from taichi_flutter.commands._common import write_json
@@ -14,8 +16,10 @@ from taichi_flutter.commands.section_flutter import (_user_error, add_section_ar
 
 
 def run(args) -> int:
-    from taichi_flutter.aero.rational_function import RFModel
-    from taichi_flutter.frequency.section import lco_frequency_domain
+    from taichi_flutter.aero.fd import FDTable
+    from taichi_flutter.aero.rational_function import RFModel, fit_warnings
+    from taichi_flutter.frequency.section import divergence_speed, lco_frequency_domain, rf_flutter_check
+    from taichi_flutter.time.section import DIVERGED_ALPHA
 
     section = section_from_args(args)
     aero = load_aero(args.fd, args.extrapolate)
@@ -40,20 +44,40 @@ def run(args) -> int:
             "unstable_amplitude_deg": np.rad2deg(fd.unstable_amplitude),
             "frequency": fd.lco_frequency, "amplitudes_deg": amps_deg,
             "damping_ratio": fd.damping, "note": note + "; " + fd.note}
+    warnings = []
+    payload["divergence_speed"] = divergence_speed(section, aero)
     if args.method in ("both", "time"):
         from taichi_flutter.time.section import lco_time_domain
 
-        rf = load_aero(args.rf) if args.rf else rf_for_time_domain(aero, n_lags=args.lags)[0]
+        rf, fit = (load_aero(args.rf), None) if args.rf else rf_for_time_domain(aero, n_lags=args.lags)
         td = lco_time_domain(section, rf, speeds, cycles=args.cycles, alpha0=np.deg2rad(args.alpha0))
         payload["time_domain"] = {
             "stable_amplitude_deg": np.rad2deg(td["stable_amplitude"]), "converged": td["converged"],
             "mean_alpha_deg": np.rad2deg(td["mean_alpha"]), "steps_below_range": td["steps_below_range"],
             "steps_above_range": td["steps_above_range"], "dt": td["dt"], "duration": td["duration"],
+            "diverged": td["diverged"], "divergence_time": td["divergence_time"],
+            "divergence_amplitude_deg": np.rad2deg(td["divergence_amplitude"]),
+            "rf": args.rf or f"fitted to {args.fd} ({args.lags} shared lags, A3)",
             "note": "amplitude = mean half peak-to-peak over the last 10 % of the record; below the lowest "
-                    "RF level the lowest level is held (counted in steps_below_range)"}
-        if np.any(td["steps_above_range"] > 0):
-            print("warning: amplitude exceeded the highest RF level at some speeds (held; see steps_above_range)")
+                    "RF level the lowest level is held (counted in steps_below_range); a response beyond "
+                    f"{np.rad2deg(DIVERGED_ALPHA):.3g} deg is divergent (no amplitude)"}
+        if isinstance(aero, FDTable):  # the RF model of the time domain against the FDs on this section
+            check = rf_flutter_check(section, rf, aero)
+            payload["time_domain"]["flutter_check"] = check
+            if fit is not None:
+                payload["time_domain"]["rf_fit"] = fit.summary()
+            warnings += fit_warnings(fit, check)
+        for c in np.flatnonzero(td["diverged"]):
+            div = payload["divergence_speed"]
+            warnings.append(f"U = {speeds[c]:g} m/s: divergent response (|alpha| = "
+                            f"{np.rad2deg(td['divergence_amplitude'][c]):.4g} deg at t = {td['divergence_time'][c]:.4g} s)"
+                            + ("" if div is None else f"; static divergence speed of the section {div:.4g} m/s"))
+        if np.any((td["steps_above_range"] > 0) & ~td["diverged"]):
+            warnings.append("amplitude exceeded the highest RF level at some speeds (held; see steps_above_range)")
+    payload["warnings"] = warnings
     write_json(args.json, payload)
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
     for i, U in enumerate(speeds):
         parts = [f"U = {U:7.3f} m/s"]
         if "frequency_domain" in payload:

@@ -61,11 +61,13 @@ def register(sub):
 
 
 def run(args) -> int:
-    from taichi_flutter.errors import UserError
     from taichi_flutter.commands._common import parse_range
+    from taichi_flutter.errors import UserError
+    from taichi_flutter.io.output_guard import RunGuard, check_dir_target
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
 
+    check_dir_target(args.out, "-o")
     speeds = parse_range(args.speeds, "--speeds")
     if args.quick and len(speeds) > 3:
         speeds = speeds[np.unique(np.round(np.linspace(0, len(speeds) - 1, 3)).astype(int))]
@@ -89,7 +91,8 @@ def run(args) -> int:
                           amplitudes_deg=parse_range(args.amplitudes, "--amplitudes"), rho=args.rho,
                           n_modes=args.modes, quick=args.quick, start=start, start_factor=start_factor,
                           damped_speeds=damped, reuse=args.reuse)
-        summary = run_study(cfg, args.out, progress=not args.no_progress)
+        with RunGuard(directory=(args.out, "-o"), resume_hint="--reuse"):
+            summary = run_study(cfg, args.out, progress=not args.no_progress)
     except (ValueError, KeyError) as exc:
         raise UserError(str(exc)) from None
     print(f"wrote {args.out}/report.md, summary.json, {len(summary['figures'])} figures, "

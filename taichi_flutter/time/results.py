@@ -17,6 +17,7 @@ renamed, so an interrupted write never leaves a half-written file behind.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 from dataclasses import dataclass, field
@@ -282,9 +283,16 @@ def _atomic(path, writer):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
+    # built in memory, then written with plain file I/O: a full disk is then an OSError of ours, not an
+    # HDF5 write failure (which leaves h5py objects that cannot be closed and crashes the process at exit)
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
+        writer(f)
     try:
-        with h5py.File(tmp, "w") as f:
-            writer(f)
+        with open(tmp, "wb") as out:
+            out.write(buffer.getbuffer())
+            out.flush()
+            os.fsync(out.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():

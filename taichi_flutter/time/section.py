@@ -39,6 +39,11 @@ class SectionTimeResult:
     dt: float
 
 
+#: torsional rotation (rad) beyond which a section's response is called divergent: no bridge deck LCO
+#: reaches 57 deg, and the RF models are identified at a few degrees
+DIVERGED_ALPHA = 1.0
+
+
 def default_dt(section: Section, steps_per_period: int = 200) -> float:
     return 1.0 / (max(section.fa, section.fh) * steps_per_period)
 
@@ -285,12 +290,25 @@ def lco_time_domain(section: Section, rf, speeds, *, cycles: float = 300.0, alph
 
     The stable amplitude is the mean half-cycle amplitude over the last 10 % of the record;
     ``converged`` when the amplitudes of the last 10 % and of the 10 % before differ by less than 2 %.
+    A response whose rotation leaves :data:`DIVERGED_ALPHA` (or the floating-point range) has no stable
+    amplitude (NaN): ``diverged``, with the time it left and the largest finite rotation reached by then.
     """
     res = simulate_section(section, rf, speeds, duration=cycles / section.fa, dt=dt, alpha0=alpha0,
                            smoothing=smoothing, backend=backend, record_every=1)
     T = res.t[-1]
     amp, conv, mean = [], [], []
+    out_of_range = ~(np.abs(res.alpha) <= DIVERGED_ALPHA)  # NaN counts
+    diverged = out_of_range.any(axis=1)
+    first = np.argmax(out_of_range, axis=1)
+    div_time = np.where(diverged, res.t[first], np.nan)
+    div_amp = np.array([np.nanmax(np.abs(np.where(np.isfinite(a[:k + 1]), a[:k + 1], np.nan))) if d else np.nan
+                        for a, k, d in zip(res.alpha, first, diverged)])
     for c in range(len(res.speeds)):
+        if diverged[c]:
+            amp.append(np.nan)
+            conv.append(False)
+            mean.append(np.nan)
+            continue
         tm, A = half_cycle_amplitudes(res.t, res.alpha[c])
         last = A[tm >= 0.9 * T]
         prev = A[(tm >= 0.8 * T) & (tm < 0.9 * T)]
@@ -303,4 +321,5 @@ def lco_time_domain(section: Section, rf, speeds, *, cycles: float = 300.0, alph
         mean.append(float(np.mean(seg)))
     return {"speeds": res.speeds, "stable_amplitude": np.array(amp), "converged": np.array(conv),
             "mean_alpha": np.array(mean), "steps_below_range": res.steps_below,
-            "steps_above_range": res.steps_above, "dt": res.dt, "duration": T, "result": res}
+            "steps_above_range": res.steps_above, "dt": res.dt, "duration": T, "result": res,
+            "diverged": diverged, "divergence_time": div_time, "divergence_amplitude": div_amp}

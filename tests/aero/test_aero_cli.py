@@ -66,3 +66,65 @@ def test_section_lco_cli(tmp_path):
     a_fd = np.array(d["frequency_domain"]["stable_amplitude_deg"])
     a_td = np.array(d["time_domain"]["stable_amplitude_deg"])
     np.testing.assert_allclose(a_td, a_fd, rtol=2e-2)
+
+
+def test_fit_rf_poor_fit_warns(tmp_path, capsys):
+    """Level lags without A3 on the exact-Theodorsen table: worst FD error 54 % (limit 5 %) and no flutter
+    of the RF model on the reference section: both named on stderr and in the JSON; the defaults (shared
+    lags, A3) fit the same table within the limits (worst FD error 4.2 %, flutter -0.64 %)."""
+    from taichi_flutter.aero.rational_function import MAX_FD_ERROR, MAX_FLUTTER_DIFFERENCE
+
+    table, js = str(MODELS / "flat_plate_theodorsen.csv"), tmp_path / "fit.json"
+    assert main(["fit-rf", table, "-o", str(tmp_path / "rf.toml"), "--lag-layout", "level", "--no-A3",
+                 "--json", str(js)]) == 0
+    err = capsys.readouterr().err
+    d = json.loads(js.read_text())
+    assert len(d["warnings"]) == 2 and all(f"warning: {w}" in err for w in d["warnings"])
+    assert "poor RF fit: H4 error" in d["warnings"][0] and "limit 5 %" in d["warnings"][0]
+    assert "no flutter" in d["warnings"][1]
+    assert main(["fit-rf", table, "-o", str(tmp_path / "rf.toml"), "--json", str(js)]) == 0
+    d = json.loads(js.read_text())
+    assert d["warnings"] == [] and "warning" not in capsys.readouterr().err
+    assert d["lag_layout"] == "shared" and d["use_A3"] is True
+    worst = max(e["rms_rel"] for e in d["levels"][0]["fd_errors"].values())
+    assert worst < MAX_FD_ERROR and abs(d["flutter_check"][0]["relative_difference"]) < MAX_FLUTTER_DIFFERENCE
+
+
+def test_fit_warnings_thresholds():
+    """The limits themselves: 5 % FD error and 2 % flutter speed are flagged just above, not just below."""
+    from taichi_flutter.aero.rational_function import FitReport, LevelReport, fit_warnings
+
+    def report(err):
+        lv = LevelReport(amplitude=np.deg2rad(2.0), fd_errors={"A2": {"rms_rel": err, "max_abs": 0.0}},
+                         lags={}, lags_at_bound=[("Malpha", 5.0)], residual=0.0)
+        return FitReport([lv], "shared", (0.02, 5.0), 2, True, "quasi-steady")
+
+    def check(rel):
+        return [{"amplitude_deg": 2.0, "critical_speed_fd": 100.0, "critical_speed_rf": 100.0 * (1 + rel),
+                 "relative_difference": rel}]
+
+    assert fit_warnings(report(0.049), check(0.019)) == []
+    w = fit_warnings(report(0.051), check(-0.021))
+    assert w == ["level 2 deg: poor RF fit: A2 error 5.1 % of its largest value (limit 5 %), 1 lags at their bounds",
+                 "level 2 deg: RF flutter speed 97.9 m/s vs 100 m/s of the FDs (-2.1 %, limit 2 %)"]
+    assert fit_warnings(None, [{**check(0)[0], "critical_speed_rf": None}]) == [
+        "level 2 deg: the RF model has no flutter in the check's range, the FDs flutter at 100 m/s"]
+
+
+def test_section_time_domain_divergence_detected():
+    """paper_1650m's equivalent section with the shipped truss RF model: static divergence at 120.1 m/s
+    (closed form of frequency.section.divergence_speed with the file's slopes 2 pi, pi/2); at 125 m/s the
+    time response leaves 1 rad and is called divergent (no amplitude, the time named), at 40 m/s it is an
+    LCO of a few degrees."""
+    from taichi_flutter.aero.rational_function import load_rf_toml
+    from taichi_flutter.frequency.section import Section, divergence_speed
+    from taichi_flutter.time.section import lco_time_domain
+
+    sec = Section(B=32, m=43500, I=9.95e6, fh=0.1211, fa=0.1902, rho=1.225)
+    rf = load_rf_toml(MODELS / "truss_girder_synthetic_rf.toml")
+    k_a = sec.I * (2 * np.pi * sec.fa) ** 2
+    assert divergence_speed(sec, rf) == pytest.approx(np.sqrt(k_a / (np.pi * sec.rho * sec.b**2)), rel=1e-12)
+    td = lco_time_domain(sec, rf, [40.0, 125.0], cycles=60, backend="numpy")
+    assert list(td["diverged"]) == [False, True]
+    assert np.isnan(td["stable_amplitude"][1]) and 0 < td["divergence_time"][1] < td["duration"]
+    assert td["divergence_amplitude"][1] > 1.0 and 0 < np.rad2deg(td["stable_amplitude"][0]) < 14

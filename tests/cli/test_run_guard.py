@@ -1,0 +1,113 @@
+"""`taichi-flutter run` in a hostile environment (issue 14): bad output paths, a locked results file and too
+large recorders are refused with exit 2 and one line before any computing; a full disk at the first
+checkpoint is one line with nothing half-written; SIGINT is one line with the checkpoint to resume from and
+exit 130. The runs share tests/cli/test_run_cli.py's solver configuration (its kernels are cached)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from taichi_flutter.cli import main
+from taichi_flutter.io.output_guard import OutputLock
+
+ROOT = Path(__file__).resolve().parents[2]
+MODEL = ROOT / "models/small_suspension/model.toml"
+pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
+
+
+def base(out, duration="0.6", *extra):  # tests/cli/test_run_cli.py's configuration
+    return ["run", str(MODEL), "--geometry", "large-deformation", "--duration", duration, "--dt", "auto",
+            "--perturb", "mode=V-S-1,amplitude=0.2:0.4:0.2m,node=6", "--damping", "1%",
+            "--damping-modes", "V-S-1,V-A-1", "--record", "nodes=6,dofs=uz+rx+vz,every=10,name=mid",
+            "-o", str(out), "--quiet", *extra]
+
+
+def _cli(argv, **kw):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "taichi_flutter.cli", *argv], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def test_output_paths_checked_first(tmp_path, capsys, monkeypatch):
+    """-o naming a directory, --json under a regular file: exit 2, one line, before the model is read."""
+    from taichi_flutter import model as model_pkg
+
+    monkeypatch.setattr(model_pkg, "load_model", lambda *a: pytest.fail("computing began"))
+    (tmp_path / "d").mkdir()
+    assert main(base(tmp_path / "d")) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "run: error: -o " in err and "d: is a directory" in err
+    (tmp_path / "f").write_text("")
+    assert main(base(tmp_path / "r.h5", "0.6", "--json", str(tmp_path / "f" / "s.json"))) == 2
+    assert "--json " in (err := capsys.readouterr().err) and "is a file, not a directory" in err
+
+
+def test_second_run_on_the_same_output_refused(tmp_path, capsys):
+    out = tmp_path / "r.h5"
+    lock = OutputLock(out, "-o").acquire()  # as another run would hold it
+    try:
+        assert main(base(out)) == 2
+    finally:
+        lock.release()
+    err = capsys.readouterr().err
+    assert f"-o {out}: in use by another run (PID {os.getpid()}" in err and not out.exists()
+
+
+def test_recorders_that_cannot_fit_refused_before_compiling(tmp_path, capsys):
+    """The issue's case: every DOF of every node at every step for 1e5 s (GiBs of histories)."""
+    assert main(base(tmp_path / "r.h5", "100000", "--record", "nodes=all,dofs=ux+uy+uz+rx+ry+rz,every=1")) == 2
+    err = capsys.readouterr().err
+    assert "recorder histories: " in err and "will not fit in memory" in err and "larger every=" in err
+    assert "--duration" in err
+
+
+def test_full_disk_at_the_first_checkpoint(tmp_path):
+    """A 100 KiB file system: the results (~60 KiB) would fit, the checkpoint (~150 KiB) does not. One line
+    naming the file, exit 2, no .tmp left, no crash."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100k", "tmpfs", str(disk)], capture_output=True)
+    if r.returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        p = _cli(base(disk / "r.h5", "0.6", "--checkpoint-every", "0.2"))
+        _, err = p.communicate(timeout=300)
+        lines = [ln for ln in err.splitlines() if ln.startswith("taichi-flutter")]
+        assert p.returncode == 2, err
+        assert lines == [f"taichi-flutter run: error: {disk / 'r.ckpt.h5'}: cannot write the checkpoint (No space "
+                         "left on device); nothing was written"], err
+        assert "Traceback" not in err and "HDF5-DIAG" not in err
+        assert sorted(os.listdir(disk)) == []
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+def test_sigint_one_line_then_resume(tmp_path):
+    """SIGINT after the first checkpoint: exit 130, one line with the time reached and the checkpoint, no
+    traceback; --resume then carries on from it (the stale .tmp of a killed write is removed and said)."""
+    out = tmp_path / "r.h5"
+    p = _cli(base(out, "200", "--checkpoint-every", "0.2"))
+    ckpt = tmp_path / "r.ckpt.h5"
+    t0 = time.time()
+    while not ckpt.exists() and time.time() - t0 < 240 and p.poll() is None:
+        time.sleep(0.1)
+    assert ckpt.exists()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("taichi-flutter run: interrupted at t = ") and "; checkpoint at t = " in last
+    assert last.endswith(f"({ckpt}); rerun with --resume")
+    assert not out.exists() and not (tmp_path / "r.h5.lock").exists()
+    (tmp_path / "r.ckpt.h5.tmp").write_text("half")
+    t_ck = float(last.split("; checkpoint at t = ")[1].split(" s")[0])
+    q = _cli(base(out, f"{t_ck + 0.2:.6g}", "--checkpoint-every", "0.2", "--resume"))
+    _, err = q.communicate(timeout=300)
+    assert q.returncode == 0, err
+    assert f"removed {tmp_path / 'r.ckpt.h5.tmp'}" in err and out.exists()
