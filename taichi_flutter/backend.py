@@ -1,14 +1,15 @@
 """Taichi initialisation, once per process.
 
 Taichi is initialised lazily on the first call of :func:`init` (float64, CPU by default, offline kernel
-cache inside the checkout or at ``$TI_OFFLINE_CACHE_FILE_PATH``). Calling ``ti.init`` twice invalidates
-every field made before it (TAICHI_NOTES.md), so every module of this package goes through :func:`init`
-and nothing else in the package calls ``ti.init``.
+cache in the user's cache directory, :func:`default_cache_dir`, or none where that cannot be written).
+Calling ``ti.init`` twice invalidates every field made before it, so every
+module of this package goes through :func:`init` and nothing else in the package calls ``ti.init``.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
@@ -43,10 +44,26 @@ def _short_position_info() -> None:
 
 
 def default_cache_dir() -> str:
+    """Taichi's offline kernel cache: ``$TI_OFFLINE_CACHE_FILE_PATH``, else
+    ``$XDG_CACHE_HOME/taichi-flutter``, else ``~/.cache/taichi-flutter`` (never inside the package: an
+    installed package may be read-only)."""
     env = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
     if env:
         return env
-    return str(Path(__file__).resolve().parent.parent / ".taichi_cache")
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "taichi-flutter")
+
+
+def cache_unusable(path) -> str | None:
+    """Why the kernel cache at ``path`` cannot be used (created where missing), or None. Taichi writes its
+    cache and lock files there; where it cannot, it prints lock warnings or crashes at exit."""
+    from taichi_flutter.io.output_guard import cannot_write_in
+
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return cannot_write_in(path)
 
 
 def init(arch: str = "cpu", cpu_max_num_threads: int | None = None):
@@ -66,16 +83,28 @@ def init(arch: str = "cpu", cpu_max_num_threads: int | None = None):
                 "in the same process"
             )
         return ti
+    cache = default_cache_dir()
+    reason = cache_unusable(cache)
+    path = cache
+    if reason is not None:
+        # Taichi touches the cache path at exit even with the cache off (it hangs or crashes where the path
+        # cannot be made): give it a scratch directory
+        import tempfile
+
+        path = tempfile.mkdtemp(prefix="taichi-flutter-nocache-")
+        print(f"taichi-flutter: kernel cache {cache} cannot be written ({reason}); compiling without a cache "
+              "(set TI_OFFLINE_CACHE_FILE_PATH or XDG_CACHE_HOME to a writable directory)", file=sys.stderr)
     kwargs = dict(
         default_fp=ti.f64,
         default_ip=ti.i32,
-        offline_cache=True,
-        offline_cache_file_path=default_cache_dir(),
+        offline_cache=reason is None,
         # Taichi's default cap (100 MB, LRU) is smaller than this package's kernels (~110 MB for the test
         # suite): kernels were evicted and recompiled (10-150 s each) between runs; 2 GB (an int32)
         offline_cache_max_size_of_files=2**31 - 1,
         log_level=ti.WARN,
     )
+    if path != os.environ.get("TI_OFFLINE_CACHE_FILE_PATH"):
+        kwargs["offline_cache_file_path"] = path  # (from the environment Taichi reads it itself)
     if cpu_max_num_threads is not None:
         kwargs["cpu_max_num_threads"] = cpu_max_num_threads
     _short_position_info()

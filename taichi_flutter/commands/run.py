@@ -368,8 +368,10 @@ def prepare(args) -> Setup:
     # --- model, modes, damping, cases --------------------------------------------------------------
     from taichi_flutter import __version__, backend
     from taichi_flutter.model import load_model
+    from taichi_flutter.model.validation import check_dynamic_mass
 
     model = load_model(args.model)
+    check_dynamic_mass(model)
     try:
         ti = backend.init(args.arch)
     except Exception as exc:  # noqa: BLE001

@@ -39,6 +39,8 @@ def run(args):
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model import load_model
 
+    if args.steps < 1:
+        raise UserError(f"--steps {args.steps}: give at least 1 load step")
     model = load_model(args.model)
     lc = pick_load_case(model, args.load_case)
     backend.init()

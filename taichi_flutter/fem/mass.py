@@ -148,12 +148,14 @@ def _apply_rotary_floor(model, L, m, bp, Jy, Jz):
     raised = np.zeros(len(L), dtype=bool)
     Jy_new, Jz_new = Jy.copy(), Jz.copy()
     # rotation about local y bends the element in its x-z plane (stiffness EIy); about z: EIz
+    massive = m > 0  # a massless element (statics) has no rotary inertia to floor
     for J, EI in ((Jy_new, bp["EIy"]), (Jz_new, bp["EIz"])):
-        lam = target**2 * m * L**4 / EI  # (margin omega_t)^2 / (EI/(m L^4))
-        a_need = 6.0 / lam  # (and 2/lam, always smaller)
-        # nodal J = (J_per_length L / 2) from this element = a m L^3  ->  a = J_pl / (2 m L^2)
-        a_have = J / (2.0 * m * L**2)
-        low = a_have < a_need
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = target**2 * m * L**4 / EI  # (margin omega_t)^2 / (EI/(m L^4))
+            a_need = 6.0 / lam  # (and 2/lam, always smaller)
+            # nodal J = (J_per_length L / 2) from this element = a m L^3  ->  a = J_pl / (2 m L^2)
+            a_have = J / (2.0 * m * L**2)
+        low = massive & (a_have < a_need)
         J[low] = 2.0 * a_need[low] * m[low] * L[low] ** 2
         raised |= low
     return Jy_new, Jz_new, raised

@@ -146,6 +146,11 @@ def solve_static(
     return _result(system, state, ev.f_int, F, steps, geometry, truss_N=ev.truss_axial_force)
 
 
+#: a residual accepted at the round-off floor must still be this small relative to the load, else the load
+#: is lost in the round-off of the internal forces (E = 1e20 Pa: the residual is the whole load)
+MAX_FLOOR_RESIDUAL = 1e-3
+
+
 def _newton(system, state, Fk, f_scale, force_tol, roundoff_factor, max_iterations, line_search):
     """Newton iterations at a fixed load. Returns (state, info) or (None, reason) on divergence."""
     cuts = 0
@@ -162,6 +167,12 @@ def _newton(system, state, Fk, f_scale, force_tol, roundoff_factor, max_iteratio
         scale = max(f_scale, float(np.linalg.norm(system.reduce_vector(ev.f_int, state))), 1e-30)
         floor = roundoff_factor * np.finfo(float).eps * float(np.abs(ev.K.diagonal()).max()) * extent
         if rnorm <= max(force_tol * scale, floor):
+            if f_scale > 1e-30 and rnorm > MAX_FLOOR_RESIDUAL * f_scale:  # (no load: nothing to lose)
+                raise ConvergenceError(
+                    f"{system.model.source or system.model.name}: the load is below the round-off of the internal "
+                    f"forces (residual {rnorm / f_scale:.3g} of the load at the round-off floor {floor:.3g} = "
+                    f"{roundoff_factor:g} eps x largest stiffness {float(np.abs(ev.K.diagonal()).max()):.3g} x extent "
+                    f"{extent:.3g} m): no equilibrium can be resolved; check the units of E and of the loads")
             return state, {"iterations": it, "residual": rnorm / scale, "line_search_cuts": cuts, "evaluation": ev}
         dq = factorize(ev.K, system).solve(r)
         trial = system.dofs.apply_increment(state, dq)

@@ -57,8 +57,8 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
-def _try_write_in(directory: Path) -> str | None:
-    """None if a file can be created in ``directory``, else the reason."""
+def cannot_write_in(directory) -> str | None:
+    """None if a file can be created in ``directory`` (tried: root ignores permission bits), else why not."""
     try:
         fd, name = tempfile.mkstemp(prefix=".taichi-flutter-probe-", dir=directory)
     except OSError as exc:
@@ -74,7 +74,7 @@ def _check_in(directory: Path, path: Path, option: str) -> None:
     anc = _existing_ancestor(directory)
     if not anc.is_dir():
         raise UserError(f"{option} {path}: {anc} is a file, not a directory")
-    reason = _try_write_in(anc)
+    reason = cannot_write_in(anc)
     if reason is not None:
         raise UserError(f"{option} {path}: cannot write in {anc} ({reason})")
 
@@ -97,7 +97,7 @@ def check_dir_target(path, option: str) -> Path:
     if path.exists() and not path.is_dir():
         raise UserError(f"{option} {path}: is a file; give a directory")
     if path.is_dir():
-        reason = _try_write_in(path)
+        reason = cannot_write_in(path)
         if reason is not None:
             raise UserError(f"{option} {path}: cannot write in this directory ({reason})")
     else:

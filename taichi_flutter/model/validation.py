@@ -58,3 +58,33 @@ class Checker:
         extra = sorted(set(table) - allowed)
         if extra:
             self.fail(entry, f"unknown field(s) {', '.join(map(repr, extra))}; allowed: {', '.join(sorted(allowed))}")
+
+
+def check_dynamic_mass(model) -> None:
+    """ModelError unless every node that can translate carries translational mass (from its elements, its
+    own ``nodal_mass``, or, for a rigid-link slave, its master's group): a time integration divides by it.
+    Statics need no mass, so this is checked by the dynamic commands, not when a model is read."""
+    import numpy as np
+
+    m = np.asarray(model.nodal_mass[:, :3], dtype=float).min(axis=1).copy()
+    for nodes, mpl, L in ((model.beams.nodes, model.beam_properties()["mass_per_length"], model.beam_lengths()),
+                          (model.trusses.nodes, model.trusses.mass_per_length, model.truss_lengths())):
+        if len(L):
+            half = 0.5 * np.asarray(mpl, dtype=float) * L
+            np.add.at(m, nodes[:, 0], half)
+            np.add.at(m, nodes[:, 1], half)
+    links = model.rigid_links
+    if len(links):  # a link group moves together: its mass is the sum over master and slaves
+        group = np.arange(model.n_nodes)
+        group[links.slave] = links.master
+        total = np.zeros(model.n_nodes)
+        np.add.at(total, group, m)
+        m = total[group]
+    free = ~model.fixed[:, :3].all(axis=1)
+    bad = np.flatnonzero(free & ~(m > 0))
+    if len(bad):
+        node = int(model.node_ids[bad[0]])
+        raise ModelError(model.source or model.name, f"node {node}",
+                         f"no mass ({len(bad)} free nodes without mass): a dynamic analysis needs mass at every "
+                         "free node; give the materials a density, the sections a mass_per_length or the node "
+                         "a nodal mass")

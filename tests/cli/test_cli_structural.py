@@ -58,3 +58,47 @@ def test_bad_model_file_exit_code_2(tmp_path, capsys):
 def test_unknown_load_case(cantilever_file, capsys):
     assert main(["static", str(cantilever_file), "--load-case", "wind"]) == 2
     assert "no load case 'wind' (defined: tip)" in capsys.readouterr().err
+
+
+def _cantilever(path, E=E, density=7850.0):
+    b = ModelBuilder("cli_cantilever")
+    b.material("steel", E=E, G=7.7e10, density=density)
+    b.section("s", A=0.02, Iy=I, Iz=I, J=2 * I, material="steel")
+    ids = [b.node(L * i / 4, 0.0, 0.0) for i in range(5)]
+    for a, c in zip(ids[:-1], ids[1:]):
+        b.beam(a, c, "s")
+    b.fix(ids[0])
+    b.load_case("tip", nodal=[{"node": ids[-1], "force": [0.0, 0.0, -1.0e3]}])
+    save_model(b.build(), path)
+    return path
+
+
+def test_static_load_below_roundoff_is_an_error(tmp_path, capsys):
+    """E = 1e20 Pa: the 1 kN tip load is below the round-off of the internal forces (eps x 1e20 x ...);
+    the solve used to 'converge' at residual 1.00 with zero displacement and exit 0."""
+    path = _cantilever(tmp_path / "stiff.toml", E=1e20)
+    assert main(["static", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "stiff.toml: the load is below the round-off of the internal forces" in err and "units of E" in err
+
+
+def test_static_steps_zero(cantilever_file, capsys):
+    assert main(["static", str(cantilever_file), "--steps", "0"]) == 2
+    assert "--steps 0: give at least 1 load step" in capsys.readouterr().err
+
+
+def test_run_without_mass_is_a_model_error(tmp_path, capsys):
+    """Zero density: a time integration is refused naming the file and a node (was a traceback); building
+    the system for statics gives no divide-by-zero warning (fem.mass rotary floor)."""
+    import warnings
+
+    from taichi_flutter.fem.system import StructuralSystem
+    from taichi_flutter.model import load_model
+
+    path = _cantilever(tmp_path / "massless.toml", density=0.0)
+    assert main(["run", str(path), "--duration", "0.1", "-o", str(tmp_path / "r.h5"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "massless.toml: node 2: no mass (4 free nodes without mass)" in err and "density" in err
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        StructuralSystem(load_model(path))
