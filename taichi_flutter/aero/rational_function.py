@@ -455,6 +455,11 @@ def save_rf_toml(path, model: RFModel, header: str = "") -> None:
     path.write_text(text)
 
 
+#: the keys of an RF file's top level (docs/aero-data.md); anything else is refused, as in model files
+RF_TOP_LEVEL_KEYS = frozenset({"format", "version", "B", "amplitude_dof", "normalisation", "lag_layout", "n_lags",
+                               "components", "meta", "shared_lags", "level"})
+
+
 def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
     """Read a TOML RF coefficient file; errors name the file, key and value."""
     path = Path(path)
@@ -475,11 +480,18 @@ def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
         raise ValueError(f"{path}: format = {doc.get('format')!r}; expected {RF_FORMAT!r}")
     if doc.get("version") != RF_VERSION:
         raise ValueError(f"{path}: version = {doc.get('version')!r}; this reader knows {RF_VERSION}")
+    unknown = sorted(set(doc) - RF_TOP_LEVEL_KEYS)
+    if unknown:
+        raise ValueError(f"{path}: unknown top-level key(s) {', '.join(map(repr, unknown))}; allowed: "
+                         f"{', '.join(sorted(RF_TOP_LEVEL_KEYS))}")
     layout = need(doc, "lag_layout", "top level")
     if layout not in ("level", "shared"):
         raise ValueError(f"{path}: lag_layout = {layout!r}; use 'level' or 'shared'")
     n_lags = int(need(doc, "n_lags", "top level"))
-    comps = tuple(parse_component(c) for c in need(doc, "components", "top level"))
+    try:
+        comps = tuple(parse_component(c) for c in need(doc, "components", "top level"))
+    except ValueError as exc:
+        raise ValueError(f"{path}: components: {exc}") from None
     amp_dof = doc.get("amplitude_dof", "alpha")
     levels = need(doc, "level", "top level")
     akey = "amplitude_deg" if amp_dof == "alpha" else "amplitude_m"
@@ -502,6 +514,10 @@ def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
             if a < 0:
                 raise ValueError(f"{path}: level {j + 1}: {akey} = {a!r} is negative")
             amps.append(np.deg2rad(a) if amp_dof == "alpha" else a)
+        extra = sorted(set(lv) - {akey} - {component_key(f, x) for f, x in comps})
+        if extra:
+            raise ValueError(f"{path}: level {j + 1}: unknown key(s) {', '.join(map(repr, extra))} (not in "
+                             f"components, nor {akey})")
         for f, x in comps:
             key = component_key(f, x)
             c = need(lv, key, f"level {j + 1}")

@@ -82,6 +82,7 @@ def run(args) -> int:
     from taichi_flutter import backend
     from taichi_flutter.commands.section_flutter import load_aero, parse_range
     from taichi_flutter.fem.static import SingularStiffnessError
+    from taichi_flutter.commands.run import MAX_MODES
     from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, linear_flutter, nonlinear_scan
     from taichi_flutter.frequency.multimode import MultiModeSolver
     from taichi_flutter.model import load_model
@@ -99,12 +100,18 @@ def run(args) -> int:
     if rmodes is not None and len(rmodes) != 2:
         raise _user_error("--rayleigh-modes: give two modes, e.g. V-S-1,T-S-1 or 4,7")
     n_modes = max(args.modes, args.multimode or 0)
-    try:
-        prob = build_problem(model, B, rho=args.rho, n_modes=n_modes, damping=args.damping,
-                             rayleigh_modes=rmodes, formulation=args.formulation)
-        branches = [prob.resolve_mode(b.strip()) for b in args.branch.split(",")]
-    except (SingularStiffnessError, ValueError) as exc:
-        raise _user_error(str(exc)) from None
+    while True:  # as run does: more modes until every named mode is found (up to MAX_MODES)
+        try:
+            prob = build_problem(model, B, rho=args.rho, n_modes=n_modes, damping=args.damping,
+                                 rayleigh_modes=rmodes, formulation=args.formulation)
+            branches = [prob.resolve_mode(b.strip()) for b in args.branch.split(",")]
+            break
+        except (SingularStiffnessError, ValueError) as exc:
+            if "unknown mode" not in str(exc) or n_modes >= MAX_MODES:
+                raise _user_error(str(exc)) from None
+            n_modes = min(2 * n_modes, MAX_MODES)
+            print(f"--branch {args.branch}: a named mode is not among the lowest modes; computing {n_modes}",
+                  file=sys.stderr)
     solver = MultiModeSolver(prob, aero, args.multimode) if args.multimode else FullModeSolver(prob, aero)
     amp_dep = solver.transfer.amplitude_dependent
     unit_deg = solver.transfer.amplitude_dof == "alpha"
@@ -152,7 +159,7 @@ def run(args) -> int:
     write_json(args.json, payload)
     cs = lin.critical_speed
     print(f"{model.name}: {solver.kind}, branches {', '.join(prob.mode_name(j) for j in branches)}")
-    print(f"critical speed: {'none in range' if cs is None else f'{cs:.3f} m/s'}"
+    print(f"{lin.status}: critical speed {'none in range' if cs is None else f'{cs:.3f} m/s'}"
           + ("" if lin.critical_frequency is None else f", frequency {lin.critical_frequency:.4f} Hz"
              f" ({lin.critical_branch})"))
     if nl is not None:

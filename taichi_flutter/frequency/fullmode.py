@@ -562,8 +562,22 @@ class LinearFlutterResult:
     stats: dict = field(default_factory=dict)
     amplitude: float | None = None  # uniform amplitude of amplitude-dependent FDs (rad)
 
+    @property
+    def status(self) -> str:
+        """``flutter`` (a crossing in the range), ``unstable_from_start`` (a tracked branch already below
+        -DAMPING_NOISE at the lowest speed: the critical speed is below the range) or ``stable``, the words
+        of :mod:`taichi_flutter.frequency.section`. The branches start at the lowest speed (see
+        :func:`start_branch` for why there is no lead-in from still air here)."""
+        from taichi_flutter.frequency.section import FLUTTER, STABLE, UNSTABLE_FROM_START
+
+        first = [b.damping[0] for b in self.branches if len(b.damping) and np.isfinite(b.damping[0])]
+        if any(d < -DAMPING_NOISE for d in first):
+            return UNSTABLE_FROM_START
+        return FLUTTER if self.critical_speed is not None else STABLE
+
     def to_json(self) -> dict:
         return {
+            "status": self.status,
             "critical_speed": self.critical_speed,
             "critical_frequency": self.critical_frequency,
             "critical_branch": self.critical_branch,

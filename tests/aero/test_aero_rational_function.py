@@ -56,6 +56,24 @@ def test_toml_errors_named(tmp_path, jones_rf_level):
         load_rf_toml(p)
 
 
+def test_toml_unknown_keys_and_components_name_the_file(tmp_path, jones_rf_shared):
+    """Unknown top-level and level keys are refused, as in model and bridge files (a misspelt key was
+    silently ignored); an unknown component names the file."""
+    model, _ = jones_rf_shared
+    p = tmp_path / "rf.toml"
+    save_rf_toml(p, model)
+    text = p.read_text()
+    p.write_text("lag_layuot = \"shared\"\n" + text)
+    with pytest.raises(ValueError, match=r"rf.toml: unknown top-level key\(s\) 'lag_layuot'; allowed: B, "):
+        load_rf_toml(p)
+    p.write_text(text.replace("[level.Lh]", "[level.Lhh]"))
+    with pytest.raises(ValueError, match=r"rf.toml: level 1: unknown key\(s\) 'Lhh'"):
+        load_rf_toml(p)
+    p.write_text(text.replace('"Lh",', '"Xh",', 1))
+    with pytest.raises(ValueError, match=r"rf.toml: components: unknown RF component 'Xh'"):
+        load_rf_toml(p)
+
+
 def test_amplitude_levels_and_flagged_bounds():
     # two levels of differently scaled flat plates; a tight lag upper bound must be flagged
     Vr = np.linspace(2, 30, 40)

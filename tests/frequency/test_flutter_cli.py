@@ -53,3 +53,34 @@ def test_linear_cli_with_rf_and_errors(deck_file, tmp_path, capsys):
     assert "unknown mode" in capsys.readouterr().err
     assert main(["flutter", str(deck_file), "--fd", "theodorsen", "--branch", "2", "--speeds", "20:30:5",
                  "--B", str(B)]) == 2  # nonlinear scan without amplitude-dependent FDs
+
+
+def test_branch_beyond_the_first_modes_raises_modes(tmp_path, capsys):
+    """small_suspension's T-S-1 is not among its 30 lowest modes (cable modes first): the command computes
+    more, as run does, and says so (was: 'unknown mode' with exit 2)."""
+    out = tmp_path / "f.json"
+    assert main(["flutter", str(ROOT / "models/small_suspension/model.toml"), "--rf",
+                 str(ROOT / "models/aero/truss_girder_synthetic_rf.toml"), "--branch", "T-S-1", "--speeds",
+                 "80:100:10", "--amplitude", "2", "--json", str(out)]) == 0
+    assert "--branch T-S-1: a named mode is not among the lowest modes; computing 60" in capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["branches"][0]["name"] == "T-S-1" and d["branches"][0]["mode"] == 42
+    labels = [m["label"] for m in d["structural_modes"]]
+    assert "T-S-1" in labels and len(labels) == 60
+
+
+def test_full_mode_status(deck_file, tmp_path, capsys):
+    """The status word of the full-mode sweep, as section-flutter's: the deck flutters between 24 and 40 m/s
+    (test_linear_cli_with_rf_and_errors); a range starting above that is 'unstable_from_start'."""
+    rf = str(ROOT / "models/aero/truss_girder_synthetic_rf.toml")
+    out = tmp_path / "lin.json"
+    assert main(["flutter", str(deck_file), "--rf", rf, "--branch", "2", "--speeds", "24:40:4", "--linear",
+                 "--B", str(B), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["status"] == "flutter" and "flutter: critical speed" in capsys.readouterr().out
+    assert main(["flutter", str(deck_file), "--rf", rf, "--branch", "2", "--speeds", "44:48:4", "--linear",
+                 "--B", str(B), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["status"] == "unstable_from_start" and d["critical_speed"] is None
+    assert d["branches"][0]["damping_ratio"][0] < 0
+    assert "unstable_from_start: critical speed none in range" in capsys.readouterr().out
