@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_flutter.study.config import StudyConfig
+from taichi_flutter.study.config import ESTIMATED_COMPILE_S, StudyConfig
 from taichi_flutter.study.frequency_cases import frequency_cases, lco_table
 
 
@@ -59,6 +59,10 @@ def load_rf(aero_path: str, log=print):
     return rf
 
 
+def _duration(seconds: float) -> str:
+    return f"~{seconds:.0f} s" if seconds < 120 else f"~{seconds / 60:.0f} min"
+
+
 def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -> dict:
     """Run the study and write ``outdir``; returns the JSON summary."""
     from taichi_flutter import backend
@@ -77,7 +81,7 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
     B = float(model.metadata.get("bridge", {}).get("deck_width", rf.B)) if isinstance(model.metadata, dict) else rf.B
     lc = "dead" if "dead" in model.load_cases else None
     est_fd = 60.0 * len(config.dampings)
-    log(f"study of {model.name}: frequency domain first (~{est_fd / 60:.0f} min), then the time domain")
+    log(f"study of {model.name}: frequency domain first, then the time domain")
     bar = StudyProgress(est_fd, enabled=progress)
     fd = frequency_cases(model, rf, config, B, progress=lambda text: bar.advance(60.0, text))
     bar.close()
@@ -87,10 +91,13 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None) -
         dts[xi] = _auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc)
     dt0, dt1 = dts[min(dts)], dts[max(dts)]
     est_td = config.estimated_seconds(model.n_nodes, dt0, dt1)
+    n_compiles = len(config.geometries) * len(config.dampings)  # (counted cold in est_td)
     sizes = "/".join(str(len(config.speeds_at(x))) for x in config.dampings)
     log(f"time domain: {len(config.geometries)} geometries x {len(config.dampings)} damping batches of {sizes} "
         f"cases x {config.duration:g} s (dt ~ " + ", ".join(f"{dts[x]:.3g} s at xi = {x:g}" for x in config.dampings)
-        + f"); expected ~{est_td / 60:.0f} min on 2 cores")
+        + f"); expected {_duration(est_td - n_compiles * ESTIMATED_COMPILE_S)} of time stepping on 2 cores (at the rate "
+        f"measured on paper_1650m; smaller models run slower per node), plus up to "
+        f"{_duration(n_compiles * ESTIMATED_COMPILE_S)} of kernel compiles where they are not in the cache yet")
     bar = StudyProgress(est_td, enabled=progress)
     runs, analyses = {}, {}
     for geom in config.geometries:

@@ -111,3 +111,38 @@ def test_sigint_one_line_then_resume(tmp_path):
     _, err = q.communicate(timeout=300)
     assert q.returncode == 0, err
     assert f"removed {tmp_path / 'r.ckpt.h5.tmp'}" in err and out.exists()
+
+
+RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
+STUDY = ["study", str(MODEL), "--rf", str(RF), "--speeds", "85:105:5", "--modes", "50", "--quick", "--duration", "30",
+         "--dampings", "0.003", "--no-progress"]
+
+
+def test_study_output_checked_and_locked(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    assert main([*STUDY, "-o", str(tmp_path / "f")]) == 2
+    assert "-o " in (err := capsys.readouterr().err) and "f: is a file; give a directory" in err
+    out = tmp_path / "study"
+    out.mkdir()
+    lock = OutputLock(out, "-o").acquire()
+    try:
+        assert main([*STUDY, "-o", str(out)]) == 2
+    finally:
+        lock.release()
+    assert f"in use by another run (PID {os.getpid()}" in capsys.readouterr().err
+
+
+def test_study_sigint_one_line(tmp_path):
+    """SIGINT during the frequency domain: exit 130, one line pointing to --reuse, no traceback."""
+    p = _cli([*STUDY, "-o", str(tmp_path / "s")])
+    err = []
+    for line in p.stderr:
+        err.append(line)
+        if line.startswith("study of "):
+            break
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    text = "".join(err) + p.communicate(timeout=120)[1]
+    assert p.returncode == 130, text
+    assert "Traceback" not in text
+    assert text.strip().splitlines()[-1] == "taichi-flutter study: interrupted; finished parts are kept: rerun with --reuse"
