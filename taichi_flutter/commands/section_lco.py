@@ -69,8 +69,9 @@ def run(args) -> int:
             warnings += fit_warnings(fit, check)
         for c in np.flatnonzero(td["diverged"]):
             div = payload["divergence_speed"]
-            warnings.append(f"U = {speeds[c]:g} m/s: divergent response (|alpha| = "
-                            f"{np.rad2deg(td['divergence_amplitude'][c]):.4g} deg at t = {td['divergence_time'][c]:.4g} s)"
+            amp_deg, t_div = np.rad2deg(td["divergence_amplitude"][c]), td["divergence_time"][c]
+            warnings.append(f"U = {speeds[c]:g} m/s: divergent response (|alpha| = {amp_deg:.4g} deg at t = "
+                            f"{t_div:.4g} s)"
                             + ("" if div is None else f"; static divergence speed of the section {div:.4g} m/s"))
         if np.any((td["steps_above_range"] > 0) & ~td["diverged"]):
             warnings.append("amplitude exceeded the highest RF level at some speeds (held; see steps_above_range)")

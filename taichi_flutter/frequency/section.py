@@ -351,9 +351,9 @@ def divergence_speed(section: Section, aero) -> float | None:
 
 def flutter_analysis(section: Section, aero, speeds, amplitude=None) -> FlutterResult:
     """p-k sweep over ``speeds`` (ascending, m/s), the critical speed (first zero of a branch's damping,
-    refined by Brent's method) and the status (:data:`FLUTTER`, :data:`STABLE`,
-    :data:`UNSTABLE_FROM_START`, :data:`DIVERGENCE`). The branches are followed on :func:`tracking_grid` (from near still
-    air, in steps of at most 5 %) and reported at ``speeds``."""
+    refined by Brent's method) and the status (:data:`FLUTTER`, :data:`STABLE`, :data:`UNSTABLE_FROM_START`,
+    :data:`DIVERGENCE`). The branches are followed on :func:`tracking_grid` (from near still air, in steps of
+    at most 5 %) and reported at ``speeds``."""
     speeds = np.asarray(speeds, dtype=float)
     if speeds.ndim != 1 or len(speeds) < 1 or np.any(np.diff(speeds) <= 0) or speeds[0] <= 0:
         raise ValueError(f"speeds must be positive and strictly ascending (got {speeds[:5]}...)")

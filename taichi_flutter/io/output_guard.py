@@ -33,6 +33,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from taichi_flutter.errors import RunInterrupted, UserError
@@ -246,7 +247,8 @@ class RunGuard:
         path = Path(path)
         pending = []
         previous = None
-        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
             previous = signal.signal(signal.SIGINT, lambda sig, frame: pending.append(sig))
         try:
             yield

@@ -145,4 +145,5 @@ def test_study_sigint_one_line(tmp_path):
     text = "".join(err) + p.communicate(timeout=120)[1]
     assert p.returncode == 130, text
     assert "Traceback" not in text
-    assert text.strip().splitlines()[-1] == "taichi-flutter study: interrupted; finished parts are kept: rerun with --reuse"
+    last = text.strip().splitlines()[-1]
+    assert last == "taichi-flutter study: interrupted; finished parts are kept: rerun with --reuse"

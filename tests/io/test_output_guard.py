@@ -77,7 +77,8 @@ def test_lock_refuses_a_second_holder_and_is_released_by_kill_9(tmp_path):
     holder = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, env=env, text=True)
     try:
         assert holder.stdout.readline().strip() == "locked"
-        with pytest.raises(UserError, match=rf"-o .*r.h5: in use by another run \(PID {holder.pid}, lock .*r.h5.lock\)"):
+        busy = rf"-o .*r.h5: in use by another run \(PID {holder.pid}, lock .*r.h5.lock\)"
+        with pytest.raises(UserError, match=busy):
             OutputLock(out, "-o").acquire()
     finally:
         holder.send_signal(signal.SIGKILL)
