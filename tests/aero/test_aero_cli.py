@@ -128,3 +128,24 @@ def test_section_time_domain_divergence_detected():
     assert list(td["diverged"]) == [False, True]
     assert np.isnan(td["stable_amplitude"][1]) and 0 < td["divergence_time"][1] < td["duration"]
     assert td["divergence_amplitude"][1] > 1.0 and 0 < np.rad2deg(td["stable_amplitude"][0]) < 14
+
+
+@pytest.mark.slow  # the RF-vs-FD flutter check of 14 levels on this section: ~15 s
+def test_section_lco_reports_divergence_and_rf_check(tmp_path, capsys):
+    """section-lco --method time with the shipped RF file: at 125 m/s (above the 120.1 m/s static
+    divergence, closed form) the response is called divergent on stderr and in the JSON, with the
+    section's divergence speed; the RF file is checked against the FD table on this section (within
+    fit-rf's 2 %: no fit warning)."""
+    js = tmp_path / "lco.json"
+    assert main(["section-lco", "--B", "32", "--m", "43500", "--I", "9.95e6", "--fh", "0.1211", "--fa", "0.1902",
+                 "--fd", str(MODELS / "truss_girder_synthetic.csv"), "--rf",
+                 str(MODELS / "truss_girder_synthetic_rf.toml"), "--speeds", "40,125", "--method", "time",
+                 "--cycles", "60", "--json", str(js)]) == 0
+    err = capsys.readouterr().err
+    d = json.loads(js.read_text())
+    assert d["divergence_speed"] == pytest.approx(120.0989, rel=1e-5)
+    assert d["time_domain"]["diverged"] == [False, True]
+    assert len(d["warnings"]) == 1 and d["warnings"][0].startswith("U = 125 m/s: divergent response")
+    assert f"warning: {d['warnings'][0]}" in err
+    assert len(d["time_domain"]["flutter_check"]) == 14
+    assert all(abs(c["relative_difference"]) < 0.02 for c in d["time_domain"]["flutter_check"])
