@@ -431,7 +431,8 @@ def prepare(args) -> Setup:
 def run(args):
     from taichi_flutter.io.output_guard import RunGuard
 
-    with RunGuard(files=[(args.output, "-o"), (args.json, "--json")], resume_hint="--resume") as guard:
+    resumable = "--resume" if args.integrator == "explicit" else None  # (implicit runs write no checkpoints)
+    with RunGuard(files=[(args.output, "-o"), (args.json, "--json")], resume_hint=resumable) as guard:
         return _run(args, guard)
 
 

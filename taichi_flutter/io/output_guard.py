@@ -175,7 +175,8 @@ class RunGuard:
 
     ``files``: (path, option) of the files it will write (the first is locked: a results file with its
     checkpoint); ``directory``: (path, option) of an output directory instead (locked). ``resume_hint``:
-    what the interruption line tells to rerun with (``--resume``, ``--reuse``)."""
+    what the interruption line tells to rerun with (``--resume``, ``--reuse``; None: a run that cannot be
+    resumed, such as an implicit one)."""
 
     def __init__(self, files=(), directory=None, resume_hint: str = "--resume", log=None):
         self.files = [(check_file_target(p, opt), opt) for p, opt in files if p is not None]
@@ -210,6 +211,8 @@ class RunGuard:
         if self.checkpoint_time is not None:
             return RunInterrupted(f"{at}; checkpoint at t = {self.checkpoint_time:.6g} s ({self.checkpoint_path}); "
                                   f"rerun with {self.resume_hint}")
+        if self.resume_hint is None:
+            return RunInterrupted(f"{at}; nothing written (this run cannot be resumed)")
         if self.resume_hint == "--resume":
             return RunInterrupted(f"{at}; no checkpoint (give --checkpoint-every to make a run resumable); "
                                   "nothing written")

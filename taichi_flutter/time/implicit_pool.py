@@ -38,9 +38,11 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 import traceback
+from multiprocessing.managers import SyncManager
 from typing import Callable
 
 __all__ = ["run_cases", "report", "CaseError"]
@@ -132,7 +134,14 @@ class _Progress:
 # ------------------------------------------------------------------------------------------------------
 # worker side
 # ------------------------------------------------------------------------------------------------------
+def _ignore_sigint():
+    """Workers and the progress manager leave Ctrl-C (sent to the whole process group) to the parent, which
+    terminates them: a worker or manager that dies of it mid-task hangs the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _worker_init(queue, threads):
+    _ignore_sigint()
     for var in _THREAD_VARS:
         os.environ[var] = "1"
     if threads is not None:
@@ -213,7 +222,8 @@ def run_cases(make_case: Callable[[int], object], n_cases: int, *, processes: in
     # BLAS reads its thread count at import, before any initializer runs: set it here for the pool's life
     saved_env = {v: os.environ.get(v) for v in _THREAD_VARS}
     os.environ.update({v: "1" for v in _THREAD_VARS})
-    manager = ctx.Manager()
+    manager = SyncManager(ctx=ctx)
+    manager.start(_ignore_sigint)
     queue = manager.Queue()
     pool = ctx.Pool(min(processes, n_cases), initializer=_worker_init, initargs=(queue, threads),
                     maxtasksperchild=1)

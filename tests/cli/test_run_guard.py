@@ -147,3 +147,33 @@ def test_study_sigint_one_line(tmp_path):
     assert "Traceback" not in text
     last = text.strip().splitlines()[-1]
     assert last == "taichi-flutter study: interrupted; finished parts are kept: rerun with --reuse"
+
+
+def test_implicit_pool_sigint_to_the_process_group(tmp_path):
+    """Ctrl-C reaches the whole process group: the implicit integrator's worker processes and its progress
+    manager leave it to the parent, which stops them: exit 130, one line, nothing left. (Before, workers
+    died of it mid-task; once in two tries by hand the pool then hung. That race is not forced here.)"""
+    import subprocess as sp
+
+    argv = ["run", str(MODEL), "--geometry", "stress-stiffening", "--duration", "20000", "--integrator", "hht",
+            "--hht-alpha", "0.1", "--dt", "0.05", "--perturb", "mode=V-S-1,amplitude=0.2:0.4:0.2m,node=6",
+            "--processes", "2", "-o", str(tmp_path / "r.h5"), "--quiet"]
+    p = _cli(argv, start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 240 and p.poll() is None:  # until both workers run
+        kids = sp.run(["ps", "-o", "args=", "--ppid", str(p.pid)], capture_output=True, text=True).stdout
+        if kids.count("spawn_main") >= 3:  # the manager and two workers
+            break
+        time.sleep(0.2)
+    time.sleep(2.0)
+    os.killpg(p.pid, signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    except sp.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail("the pool hung after SIGINT")
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("taichi-flutter run: interrupted")
+    assert err.strip().endswith("nothing written (this run cannot be resumed)")
+    assert not (tmp_path / "r.h5").exists() and not (tmp_path / "r.h5.lock").exists()
