@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +18,21 @@ def _default(obj):
 
 
 def write_json(path: str | Path | None, payload: dict) -> None:
-    """Write ``payload`` to ``path`` as JSON (NumPy arrays become lists). ``None`` writes nothing."""
+    """Write ``payload`` to ``path`` as JSON (NumPy arrays become lists), replaced atomically through
+    ``PATH.tmp`` (a full disk leaves the previous file, or none, never half of one). ``None`` writes
+    nothing."""
     if path is None:
         return
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload, indent=2, default=_default) + "\n")
+    text = json.dumps(payload, indent=2, default=_default) + "\n"
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def parse_range(text: str, option: str) -> np.ndarray:

@@ -149,3 +149,17 @@ def test_sigint_held_during_a_write_then_one_line(tmp_path):
     with h5py.File(path, "r") as f:
         assert list(f["x"][()]) == [0, 1, 2]
     assert not (tmp_path / "r.h5.lock").exists()
+
+
+def test_full_disk_json_summary_not_half_written(tmp_path, tmpfs):
+    """commands._common.write_json through the guard on a full file system: one line, no partial JSON."""
+    from taichi_flutter.commands._common import write_json
+
+    small = tmpfs("fulljson", "size=64k")
+    path = small / "s.json"
+    guard = RunGuard(files=[(small / "r.h5", "-o"), (path, "--json")])
+    with guard, pytest.raises(UserError, match=r"s.json: cannot write the JSON summary \(No space left on device\); "
+                                               "nothing was written"):
+        with guard.writing(path, "JSON summary"):
+            write_json(path, {"x": list(range(100_000))})
+    assert os.listdir(small) == []
