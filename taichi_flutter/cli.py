@@ -46,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
     from taichi_flutter.model.validation import ModelError
 
     try:
+        if getattr(args, "json", None):  # every command's --json: checked before it computes anything
+            from taichi_flutter.io.output_guard import check_file_target
+
+            check_file_target(args.json, "--json")
         return int(args.func(args) or 0)
     except (UserError, ModelError) as exc:
         print(f"taichi-flutter {args.command}: error: {exc}", file=sys.stderr)

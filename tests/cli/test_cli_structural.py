@@ -102,3 +102,13 @@ def test_run_without_mass_is_a_model_error(tmp_path, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         StructuralSystem(load_model(path))
+
+
+def test_unwritable_json_refused_before_computing(cantilever_file, tmp_path, capsys):
+    """Every command's --json is checked first (a directory, a path under a regular file)."""
+    (tmp_path / "d").mkdir()
+    assert main(["static", str(cantilever_file), "--json", str(tmp_path / "d")]) == 2
+    assert "--json " in (err := capsys.readouterr().err) and "d: is a directory" in err
+    assert main(["section-flutter", "--B", "2", "--m", "100", "--I", "20", "--fh", "0.4", "--fa", "1", "--fd",
+                 "theodorsen", "--json", str(cantilever_file / "x.json")]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
