@@ -5,8 +5,9 @@ written here from the textbook form (Hodges & Pierce, "Introduction to structura
 aeroelasticity", Sect. 5.5; h positive down, docs/references.md) and solved for (U, omega) by Newton,
 independently of the p-k tracking, of ``aero_matrix`` and of the package's sign conventions. At zero
 damping of a branch the p-k eigenvalue is exactly s = i omega with viscous structural damping included, so
-both give the same root; the tolerance 1e-6 is the p-k tolerances (frequency fixed point 1e-11, Brent
-1e-9 relative) with a wide margin and still far below any physical effect.
+both give the same root; the tolerance 1e-8 is Brent's speed tolerance (1e-9 relative; the frequency fixed
+point is converged to 1e-11) with a margin of 10 (measured: 2e-11), far below any physical effect and
+independent of the CPU (NumPy/SciPy in float64, round-off ~1e-14).
 """
 
 import json
@@ -68,8 +69,8 @@ def test_crossing_found_whatever_the_grid(reference, speeds):
     U_ref, w_ref = reference
     r = flutter_analysis(Section(**ISSUE), FlatPlate("theodorsen"), speeds)
     assert r.status == FLUTTER
-    assert r.critical_speed == pytest.approx(U_ref, rel=1e-6)
-    assert 2 * np.pi * r.critical_frequency == pytest.approx(w_ref, rel=1e-6)
+    assert r.critical_speed == pytest.approx(U_ref, rel=1e-8)
+    assert 2 * np.pi * r.critical_frequency == pytest.approx(w_ref, rel=1e-8)
     assert r.branch_names[r.critical_branch] == "torsion"
     assert np.all(np.isfinite(r.damping)) and np.all(np.isfinite(r.frequency))
 
@@ -83,7 +84,7 @@ def test_issue_command_unstable_from_start(tmp_path, capsys, reference):
     d = json.loads(js.read_text())
     assert d["status"] == UNSTABLE_FROM_START and out.startswith(UNSTABLE_FROM_START)
     assert d["critical_speed"] is None
-    assert d["crossing_below_range"] == pytest.approx(reference[0], rel=1e-6)
+    assert d["crossing_below_range"] == pytest.approx(reference[0], rel=1e-8)
     by_name = {b["name"]: b for b in d["branches"]}
     assert set(by_name) == {"heave", "torsion"}
     assert by_name["torsion"]["damping_ratio"][0] < 0
