@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from taichi_flutter.errors import UserError
+from taichi_flutter.errors import RunInterrupted, UserError
 
 COMMANDS = (
     "build",
@@ -47,10 +47,20 @@ def main(argv: list[str] | None = None) -> int:
     from taichi_flutter.model.validation import ModelError
 
     try:
+        if getattr(args, "json", None):  # every command's --json: checked before it computes anything
+            from taichi_flutter.io.output_guard import check_file_target
+
+            check_file_target(args.json, "--json")
         return int(args.func(args) or 0)
     except (UserError, ModelError) as exc:
         print(f"taichi-flutter {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except RunInterrupted as exc:
+        print(f"taichi-flutter {args.command}: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"taichi-flutter {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

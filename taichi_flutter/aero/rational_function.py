@@ -187,6 +187,39 @@ class FitReport:
         return out
 
 
+#: a fit is flagged when its worst FD error (RMS error / max |data| of one FD at one level) exceeds this
+MAX_FD_ERROR = 0.05
+#: ... or when its flutter speed differs from the raw FDs' by more than this (relative), or has none
+MAX_FLUTTER_DIFFERENCE = 0.02
+
+
+def fit_warnings(report: FitReport | None, flutter_check=None) -> list[str]:
+    """One line per level whose fit is poor: the worst FD error above :data:`MAX_FD_ERROR` (with the lags
+    at their bounds; ``report`` None: an RF file, no fit report) and (``flutter_check``:
+    :func:`taichi_flutter.frequency.section.rf_flutter_check`) a flutter speed of the RF model off the raw
+    FDs' by more than :data:`MAX_FLUTTER_DIFFERENCE`, or missing."""
+    out = []
+    for lv in (report.levels if report is not None else []):
+        where = "" if lv.amplitude is None else f"level {np.rad2deg(lv.amplitude):.4g} deg: "
+        name, err = max(lv.fd_errors.items(), key=lambda kv: kv[1]["rms_rel"])
+        if err["rms_rel"] > MAX_FD_ERROR:
+            bound = f", {len(lv.lags_at_bound)} lags at their bounds" if lv.lags_at_bound else ""
+            out.append(f"{where}poor RF fit: {name} error {100 * err['rms_rel']:.1f} % of its largest value "
+                       f"(limit {100 * MAX_FD_ERROR:g} %){bound}")
+    for chk in flutter_check or []:
+        where = "" if chk["amplitude_deg"] is None else f"level {chk['amplitude_deg']:.4g} deg: "
+        if chk["critical_speed_fd"] is None:
+            continue
+        if chk["critical_speed_rf"] is None:
+            out.append(f"{where}the RF model has no flutter in the check's range, the FDs flutter at "
+                       f"{chk['critical_speed_fd']:.4g} m/s")
+        elif abs(chk["relative_difference"]) > MAX_FLUTTER_DIFFERENCE:
+            out.append(f"{where}RF flutter speed {chk['critical_speed_rf']:.4g} m/s vs {chk['critical_speed_fd']:.4g} "
+                       f"m/s of the FDs ({100 * chk['relative_difference']:+.1f} %, limit "
+                       f"{100 * MAX_FLUTTER_DIFFERENCE:g} %)")
+    return out
+
+
 def _design(K, lags, use_A1, use_A3):
     """Real design matrix (2 n_K, n_unknowns) of Q(iK) for fixed lags; columns [A1?, A2, A3?, A_n...]."""
     s = 1j * K
@@ -422,6 +455,11 @@ def save_rf_toml(path, model: RFModel, header: str = "") -> None:
     path.write_text(text)
 
 
+#: the keys of an RF file's top level (docs/aero-data.md); anything else is refused, as in model files
+RF_TOP_LEVEL_KEYS = frozenset({"format", "version", "B", "amplitude_dof", "normalisation", "lag_layout", "n_lags",
+                               "components", "meta", "shared_lags", "level"})
+
+
 def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
     """Read a TOML RF coefficient file; errors name the file, key and value."""
     path = Path(path)
@@ -442,11 +480,18 @@ def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
         raise ValueError(f"{path}: format = {doc.get('format')!r}; expected {RF_FORMAT!r}")
     if doc.get("version") != RF_VERSION:
         raise ValueError(f"{path}: version = {doc.get('version')!r}; this reader knows {RF_VERSION}")
+    unknown = sorted(set(doc) - RF_TOP_LEVEL_KEYS)
+    if unknown:
+        raise ValueError(f"{path}: unknown top-level key(s) {', '.join(map(repr, unknown))}; allowed: "
+                         f"{', '.join(sorted(RF_TOP_LEVEL_KEYS))}")
     layout = need(doc, "lag_layout", "top level")
     if layout not in ("level", "shared"):
         raise ValueError(f"{path}: lag_layout = {layout!r}; use 'level' or 'shared'")
     n_lags = int(need(doc, "n_lags", "top level"))
-    comps = tuple(parse_component(c) for c in need(doc, "components", "top level"))
+    try:
+        comps = tuple(parse_component(c) for c in need(doc, "components", "top level"))
+    except ValueError as exc:
+        raise ValueError(f"{path}: components: {exc}") from None
     amp_dof = doc.get("amplitude_dof", "alpha")
     levels = need(doc, "level", "top level")
     akey = "amplitude_deg" if amp_dof == "alpha" else "amplitude_m"
@@ -469,6 +514,10 @@ def load_rf_toml(path, *, extrapolate: bool = False) -> RFModel:
             if a < 0:
                 raise ValueError(f"{path}: level {j + 1}: {akey} = {a!r} is negative")
             amps.append(np.deg2rad(a) if amp_dof == "alpha" else a)
+        extra = sorted(set(lv) - {akey} - {component_key(f, x) for f, x in comps})
+        if extra:
+            raise ValueError(f"{path}: level {j + 1}: unknown key(s) {', '.join(map(repr, extra))} (not in "
+                             f"components, nor {akey})")
         for f, x in comps:
             key = component_key(f, x)
             c = need(lv, key, f"level {j + 1}")

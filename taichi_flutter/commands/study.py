@@ -77,11 +77,13 @@ def register(sub):
 
 def run(args) -> int:
     from taichi_flutter.commands._common import parse_range
+    from taichi_flutter.io.output_guard import RunGuard, check_dir_target
     from taichi_flutter.runs.dask_executor import DaskExecutor
     from taichi_flutter.study.batches import BatchesFailed
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
 
+    check_dir_target(args.out, "-o")
     DaskExecutor(workers=args.workers, scheduler=args.scheduler)  # checks --workers/--scheduler; starts nothing
     speeds = parse_range(args.speeds, "--speeds")
     if args.quick and len(speeds) > 3:
@@ -106,8 +108,9 @@ def run(args) -> int:
                           amplitudes_deg=parse_range(args.amplitudes, "--amplitudes"), rho=args.rho,
                           n_modes=args.modes, quick=args.quick, start=start, start_factor=start_factor,
                           damped_speeds=damped, reuse=args.reuse, checkpoint_every=args.checkpoint_every)
-        summary = run_study(cfg, args.out, progress=not args.no_progress, workers=args.workers,
-                            scheduler=args.scheduler)
+        with RunGuard(directory=(args.out, "-o"), resume_hint="--reuse"):
+            summary = run_study(cfg, args.out, progress=not args.no_progress, workers=args.workers,
+                                scheduler=args.scheduler)
     except (ValueError, KeyError) as exc:
         raise UserError(str(exc)) from None
     except BatchesFailed as exc:
