@@ -82,16 +82,20 @@ def run(args):
                         f"newmark|hht|generalized-alpha)")
     if args.processes is not None and args.processes < 1:
         raise UserError(f"--processes {args.processes}: must be at least 1")
+    from taichi_flutter.io.output_guard import RunGuard
     from taichi_flutter.runs.driver import run_spec
     from taichi_flutter.runs.executor import LocalExecutor
     from taichi_flutter.runs.summary import run_summary
 
     executor = LocalExecutor(args.processes, progress=not args.quiet, stream=sys.stderr) if implicit else None
-    result = run_spec(spec, args.output, resume=args.resume, executor=executor, log=log, progress=not args.quiet,
-                      t_wall0=t_wall0)
-    for w in result.warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    log(result.line)
-    write_json(args.json, run_summary(result.results, result.path, result.checkpoint, result.checkpoints_written,
-                                      result.summary_extra, result.failures))
+    resumable = None if implicit else "--resume"  # (implicit runs write no checkpoints)
+    with RunGuard(files=[(args.output, "-o"), (args.json, "--json")], resume_hint=resumable) as guard:
+        result = run_spec(spec, args.output, resume=args.resume, executor=executor, log=log,
+                          progress=not args.quiet, t_wall0=t_wall0, guard=guard)
+        for w in result.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+        log(result.line)
+        with guard.writing(args.json or args.output, "JSON summary"):
+            write_json(args.json, run_summary(result.results, result.path, result.checkpoint,
+                                              result.checkpoints_written, result.summary_extra, result.failures))
     return 0

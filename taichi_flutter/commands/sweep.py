@@ -71,10 +71,14 @@ def options_from_args(args):
 
 def run(args) -> int:
     from taichi_flutter.commands._common import write_json
+    from taichi_flutter.io.output_guard import RunGuard
     from taichi_flutter.runs.sweep import as_json, batch_problems, run_sweep
 
-    summary = run_sweep(options_from_args(args))
-    write_json(args.json, as_json(summary))
+    # OUTDIR and --json checked before anything runs, OUTDIR locked (a second sweep on it is refused; the
+    # batches lock their own results files in it); interrupted, finished batches are kept
+    with RunGuard(files=[(args.json, "--json")], directory=(args.output, "-o"), resume_hint="the same command"):
+        summary = run_sweep(options_from_args(args))
+        write_json(args.json, as_json(summary))
     failed = batch_problems(summary)
     if not args.quiet:
         print(f"sweep: {summary.cases} cases in {summary.batches} batches ({len(summary.skipped_batches)} done "

@@ -275,3 +275,14 @@ class RunGuard:
 
     def checkpointed(self, path, t: float) -> None:
         self.checkpoint_path, self.checkpoint_time = Path(path), float(t)
+
+
+@contextlib.contextmanager
+def guarded(guard: RunGuard | None, path, option: str = "-o", resume_hint: str | None = "--resume"):
+    """``guard`` for the block, or (None) a new :class:`RunGuard` of the results file ``path`` held for it:
+    the run layer's drivers write through the guard of the command that called them, or their own."""
+    if guard is not None:
+        yield guard
+        return
+    with RunGuard(files=[(path, option)], resume_hint=resume_hint) as own:
+        yield own

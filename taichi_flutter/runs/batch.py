@@ -138,9 +138,11 @@ def prepare(spec: RunSpec, modes=None) -> Batch:
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model import load_model
+    from taichi_flutter.model.validation import check_dynamic_mass
 
     w = spec.where
     model = load_model(spec.model)
+    check_dynamic_mass(model)  # a time integration divides by the nodal masses
     try:
         ti = backend.init(spec.arch)
     except Exception as exc:  # noqa: BLE001

@@ -14,7 +14,7 @@ import numpy as np
 
 from taichi_flutter.errors import UserError
 from taichi_flutter.runs.batch import Batch, n_steps_of, stability_of, state_bounds
-from taichi_flutter.runs.recorders import make_recorder
+from taichi_flutter.runs.recorders import check_history_fits, make_recorder
 from taichi_flutter.runs.results_builder import DriverResult, Timing, explicit_results
 
 
@@ -125,7 +125,8 @@ def initial_state(batch: Batch, solver):
 
 
 def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress: bool = True,
-                 t_wall0: float | None = None, start=None, on_progress=None, attrs: dict | None = None) -> DriverResult:
+                 t_wall0: float | None = None, start=None, on_progress=None, attrs: dict | None = None,
+                 guard=None) -> DriverResult:
     """Integrate ``batch`` and write its results file ``out`` (atomically); checkpoints to
     :func:`checkpoint_path` when the spec asks for them.
 
@@ -134,18 +135,33 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
         perturbations (default: the flutter-branch motions of the cases with ``start = "lco"`` from the
         spec's ``start_motions``); not called on resume
     on_progress : callable(steps_done, n_steps) after every kernel launch (instead of the progress line)
-    attrs : extra root attributes of the results file (e.g. a title)"""
+    attrs : extra root attributes of the results file (e.g. a title)
+    guard : the :class:`~taichi_flutter.io.output_guard.RunGuard` of the command that writes ``out`` (default:
+        one of ``out`` alone, held for the run): stale ``.tmp`` files removed, the recorder histories checked
+        against memory and disk before compiling, the writes guarded, the time reached and the last checkpoint
+        kept for the interruption message"""
+    from taichi_flutter.io.output_guard import guarded
+
+    t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
+    with guarded(guard, out) as guard:
+        return _run_explicit(batch, out, resume=resume, log=log, progress=progress, t_wall0=t_wall0,
+                             hooks=_Hooks(start, on_progress, dict(attrs or {}), guard))
+
+
+def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -> DriverResult:
     from taichi_flutter.time import results as results_io
     from taichi_flutter.time.explicit import ExplicitSolver
 
-    t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
+    guard = hooks.guard
     log = log or (lambda msg: None)
     spec, model, system = batch.spec, batch.model, batch.system
     out, ckpt_path = Path(out), checkpoint_path(out)
+    guard.remove_stale_tmp(out)
+    guard.remove_stale_tmp(ckpt_path)
     if resume:
         require_checkpoint(out)
-    if start is None:
-        start = _lco_start(spec)
+    if hooks.start is None:
+        hooks.start = _lco_start(spec)
     C = batch.n_cases
     alpha, beta = batch.alpha, batch.beta
     dt, sb = time_step(batch)  # before compiling: a refused dt fails fast
@@ -153,6 +169,7 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     specs = batch.recorder_specs
     recorders = [make_recorder(s, model, dt, system.dofs.master_of, spec.where_recorder(s, k))
                  for k, s in enumerate(specs)]
+    check_history_fits(guard, recorders, C, n_steps, out, spec)
     plugins = [_wind_plugin(batch)] if spec.wind is not None else []
     config = {
         "model_sha256": spec.model_sha256, "geometry": spec.geometry, "dt": dt, "n_cases": C,
@@ -180,6 +197,7 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
                             f"{spec.where('duration', spec.duration)}: give a duration of at least that")
         wall_before = float(prev.attrs.get("wall_s_total", 0.0))
         resumed_from = float(ckpt["state"].t)
+        guard.checkpointed(ckpt_path, resumed_from)
 
     bound, omega_bound = state_bounds(model)
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
@@ -196,7 +214,6 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     try:
-        hooks = _Hooks(start, on_progress, dict(attrs or {}))
         return _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev,
                           ckpt if prev is not None else None, wall_before, resumed_from, t_wall0, log, progress, hooks)
     finally:
@@ -208,6 +225,7 @@ class _Hooks:
     start: object
     on_progress: object
     attrs: dict
+    guard: object
 
 
 def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev, ckpt, wall_before,
@@ -262,11 +280,14 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
         for rd in res.recorders.values():
             keep = (S + rd.every - 1) // rd.every  # samples of steps < S (the next run records step S)
             rd.t, rd.data = rd.t[:keep], rd.data[:, :keep]
-        results_io.write_checkpoint(ckpt_path, res, solver.checkpoint(), config)
+        with hooks.guard.writing(ckpt_path, "checkpoint"):
+            results_io.write_checkpoint(ckpt_path, res, solver.checkpoint(), config)
+            hooks.guard.checkpointed(ckpt_path, S * dt)
         n_ckpt[0] += 1
 
     def callback(slv, done, total):
         bar.update(step0 + done)
+        hooks.guard.time = (step0 + done) * dt
         if hooks.on_progress is not None:
             hooks.on_progress(step0 + done, n_steps)
         if ck_steps and step0 + done >= next_ck[0] and step0 + done < n_steps:
@@ -285,7 +306,8 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
     if ck_steps:
         checkpoint()  # the final state: a later resume with a longer duration extends the run
     res = snapshot(True)
-    results_io.write_results(out, res)
+    with hooks.guard.writing(out, "results"):
+        results_io.write_results(out, res)
     warnings = [w for pl in plugins for w in getattr(pl, "extrapolation_warnings", lambda: [])()]
     warnings += [str(i) for i in insts]
     line = (f"{batch.model.name}: {C} cases x {remaining} steps in {res.attrs['run_wall_s']:.2f} s "

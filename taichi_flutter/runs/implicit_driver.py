@@ -31,7 +31,7 @@ import numpy as np
 from taichi_flutter.errors import UserError
 from taichi_flutter.runs.batch import Batch, n_steps_of, state_bounds
 from taichi_flutter.runs.executor import CaseFailed, Executor, LocalExecutor
-from taichi_flutter.runs.recorders import make_recorder
+from taichi_flutter.runs.recorders import check_history_fits, make_recorder
 from taichi_flutter.runs.results_builder import CaseFailure, DriverResult, Timing, implicit_results
 
 
@@ -253,11 +253,21 @@ def _plugin_entry(batch: Batch, outcomes: list):
 
 
 def run_implicit(batch: Batch, out, *, executor: Executor | None = None, log=None, progress: bool = True,
-                 t_wall0: float | None = None) -> DriverResult:
-    """Integrate every case of ``batch`` through ``executor`` and write the results file ``out``."""
-    from taichi_flutter.time.results import write_results
+                 t_wall0: float | None = None, guard=None) -> DriverResult:
+    """Integrate every case of ``batch`` through ``executor`` and write the results file ``out``. ``guard``: the
+    :class:`~taichi_flutter.io.output_guard.RunGuard` of the command (default: one of ``out`` alone), as
+    :func:`taichi_flutter.runs.explicit_driver.run_explicit`'s (no checkpoints: not resumable)."""
+    from taichi_flutter.io.output_guard import guarded
 
     t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
+    with guarded(guard, out, resume_hint=None) as guard:
+        return _run_implicit(batch, out, executor, log, progress, t_wall0, guard)
+
+
+def _run_implicit(batch: Batch, out, executor, log, progress, t_wall0, guard) -> DriverResult:
+    from taichi_flutter.time.results import write_results
+
+    guard.remove_stale_tmp(out)
     log = log or (lambda msg: None)
     spec, model = batch.spec, batch.model
     lco = [i for i, c in enumerate(spec.cases) if c.start == "lco"]
@@ -274,6 +284,7 @@ def run_implicit(batch: Batch, out, *, executor: Executor | None = None, log=Non
                  for k, s in enumerate(batch.recorder_specs)]
     jobs = case_jobs(batch, dt, n_steps, recorders)
     C = len(jobs)
+    check_history_fits(guard, recorders, C, n_steps, out, spec)
     workers = min(C, executor.workers)
     scheme = spec.integrator.scheme()
     log(f"{model.name}: {C} cases, {spec.geometry}, {scheme.name}, dt = {dt:.6g} s, {n_steps} steps to "
@@ -285,7 +296,8 @@ def run_implicit(batch: Batch, out, *, executor: Executor | None = None, log=Non
     plugin, warnings = _plugin_entry(batch, outcomes) if spec.wind is not None else (None, [])
     timing = Timing(time.perf_counter() - t_wall0, run_wall, sum(o.steps for o in outcomes))
     res = implicit_results(batch, outcomes, recorders, dt, n_steps, workers, timing, plugin)
-    write_results(out, res)
+    with guard.writing(out, "results"):
+        write_results(out, res)
     fails = [o.failure for o in outcomes if o.failure]
     ids = model.node_ids
     for f in fails:

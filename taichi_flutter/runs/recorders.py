@@ -105,3 +105,13 @@ def make_recorder(spec: RecorderSpec, model, dt: float, master_of, where: str):
             raise UserError(f"{where}: velocities ({'+'.join(vel)}) of rigid-link slave nodes are not recorded "
                             f"(node {slaves[0]}): record its master")
     return Recorder(nodes, spec.dofs, every, spec.name)
+
+
+def check_history_fits(guard, recorders, n_cases: int, n_steps: int, out, spec) -> None:
+    """Refuse (UserError, before compiling) recorder histories of ``n_cases`` x ``n_steps`` that do not fit in
+    memory or whose results file ``out`` does not fit on its disk (:class:`taichi_flutter.io.output_guard.RunGuard`)."""
+    history = sum(r.nbytes(n_cases, n_steps) for r in recorders)
+    reduce = (f"record fewer nodes or dofs ({spec.where('recorders')}: nodes=...,dofs=...), a larger every=, or a "
+              f"shorter duration ({spec.where('duration')})")
+    guard.check_memory(history, "recorder histories", reduce)
+    guard.check_disk(out, history, "the results file", reduce)

@@ -42,6 +42,7 @@ OPTION_OF = {
     "integrator.newmark_beta": "--newmark-beta", "integrator.hht_alpha": "--hht-alpha",
     "integrator.rho_inf": "--rho-inf", "integrator.newton": "--newton", "integrator.predictor": "--predictor",
     "wind.rf": "--rf", "wind.air_density": "--rho", "wind.frozen_amplitude": "--frozen-amplitude",
+    "recorders": "--record",
 }
 _SCHEME_OF = {"newmark_gamma": "newmark", "newmark_beta": "newmark", "hht_alpha": "hht",
               "rho_inf": "generalized-alpha"}

@@ -147,6 +147,7 @@ def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> 
     """Run one study batch through the run layer's explicit driver (checkpoints every
     ``config.checkpoint_every`` s; with ``config.reuse`` a checkpoint of the same spec is resumed) and read
     it back from its results file ``path``."""
+    from taichi_flutter.io.output_guard import RunGuard
     from taichi_flutter.runs.batch import prepare
     from taichi_flutter.runs.explicit_driver import checkpoint_spec_sha256, run_explicit
 
@@ -165,9 +166,12 @@ def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> 
             progress(done - last[0], f"{geometry} xi={damping:g} t = {done * float(spec.dt):.0f}/{config.duration:.0f} s")
         last[0] = done
 
-    run_explicit(batch, path, resume=resume, log=log, progress=False, on_progress=on_progress,
-                 attrs={"title": f"taichi-flutter study run of {model.name} ({geometry})",
-                        "start_factor": float(config.start_factor)})
+    # the batch file's own lock (the study holds OUTDIR/.lock, another file: no conflict); interrupted, it
+    # says the checkpoint reached and to rerun the study with --reuse
+    with RunGuard(files=[(path, "-o")], resume_hint="--reuse") as guard:
+        run_explicit(batch, path, resume=resume, log=log, progress=False, on_progress=on_progress,
+                     attrs={"title": f"taichi-flutter study run of {model.name} ({geometry})",
+                            "start_factor": float(config.start_factor)}, guard=guard)
     run = load_time_run(path, model, config, geometry, damping, spec=spec)
     if run is None:
         raise RuntimeError(f"{path}: the batch just written does not read back as its spec")

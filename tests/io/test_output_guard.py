@@ -163,3 +163,20 @@ def test_full_disk_json_summary_not_half_written(tmp_path, tmpfs):
         with guard.writing(path, "JSON summary"):
             write_json(path, {"x": list(range(100_000))})
     assert os.listdir(small) == []
+
+
+def test_batch_lock_inside_a_locked_directory(tmp_path):
+    """A study (or sweep) holds OUTDIR/.lock while its batches, in this process or in subprocesses, lock
+    their own results files in OUTDIR (FILE.lock): another file, so both are held at once, no deadlock (the
+    lock never waits: a holder of the same file is refused at once, in this process too)."""
+    out = tmp_path / "study"
+    with RunGuard(directory=(out, "-o"), resume_hint="--reuse"):
+        assert (out / ".lock").is_file()
+        with RunGuard(files=[(out / "results_a.h5", "-o")], resume_hint="--reuse"):
+            assert (out / "results_a.h5.lock").is_file()
+            with pytest.raises(UserError, match=r"results_a.h5: in use by another run \(PID "):
+                RunGuard(files=[(out / "results_a.h5", "-o")]).__enter__()
+        assert not (out / "results_a.h5.lock").exists()
+        with pytest.raises(UserError, match="in use by another run"):
+            RunGuard(directory=(out, "-o")).__enter__()
+    assert not (out / ".lock").exists()

@@ -222,6 +222,31 @@ def test_bad_options_exit_2(tmp_path, capsys, extra, needles):
     assert not (tmp_path / "out/batches").exists() or not list((tmp_path / "out/batches").glob("*.h5"))
 
 
+def test_second_sweep_on_one_outdir_refused(tmp_path, capsys):
+    """OUTDIR is locked for the whole sweep (OUTDIR/.lock, the lock a running sweep holds): a second sweep on
+    it is refused, exit 2, one line naming OUTDIR and the holder's PID, before anything is planned; an OUTDIR
+    that is a file and a --json under a file are refused the same way."""
+    from taichi_flutter.io.output_guard import OutputLock
+
+    out = tmp_path / "out"
+    out.mkdir()
+    lock = OutputLock(out, "-o").acquire()  # as the first sweep holds it
+    try:
+        assert main(sweep_args(out, "--plan-only")) == 2
+    finally:
+        lock.release()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"-o {out}: in use by another run (PID {os.getpid()}" in err, err
+    assert not (out / "batches").exists()
+    (tmp_path / "f").write_text("")
+    assert main(sweep_args(tmp_path / "f", "--plan-only")) == 2
+    assert "f: is a file; give a directory" in capsys.readouterr().err
+    assert main(sweep_args(out, "--plan-only", "--json", str(tmp_path / "f" / "s.json"))) == 2
+    assert "--json " in (err := capsys.readouterr().err) and "is a file, not a directory" in err
+    assert main(sweep_args(out, "--plan-only", "--dt", "1e-4")) == 0  # released: the next sweep runs
+    assert (out / "batches/b000.toml").is_file() and not (out / ".lock").exists()
+
+
 def test_missing_model_and_other_options_outdir(tmp_path, capsys):
     args = sweep_args(tmp_path / "out")
     args[1] = str(tmp_path / "nope.toml")
