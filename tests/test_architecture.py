@@ -33,8 +33,6 @@ KNOWN_PRIVATE = {
     ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py
     ("taichi_flutter.frequency.fullmode", "_deck_w"),  # issue 15 item 1
     ("taichi_flutter.frequency.aero_matrices", "_check_Vr"),  # issue 15 item 1
-    ("taichi_flutter.commands.section_lco", "_user_error"),  # reliability work on commands/section_*.py
-    ("taichi_flutter.commands.fit_rf", "_user_error"),  # reliability work on commands/fit_rf.py
 }
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter.commands._common import write_json
-from taichi_flutter.commands.section_flutter import _user_error, load_aero
+from taichi_flutter.commands.section_flutter import load_aero
+from taichi_flutter.errors import UserError
 
 
 def plot_fit(table, rf, out_dir, convention="B-down", max_levels=5):
@@ -65,19 +66,19 @@ def run(args) -> int:
 
     table = load_aero(args.fd)
     if not isinstance(table, FDTable):
-        raise _user_error(f"{args.fd}: fit-rf needs an FD table (.csv)")
+        raise UserError(f"{args.fd}: fit-rf needs an FD table (.csv)")
     try:
         lo, hi = (float(v) for v in args.lag_bounds.split(":"))
     except ValueError:
-        raise _user_error(f"--lag-bounds {args.lag_bounds!r}: use lo:hi (B-based, > 0)") from None
+        raise UserError(f"--lag-bounds {args.lag_bounds!r}: use lo:hi (B-based, > 0)") from None
     if args.lags < 0:
-        raise _user_error(f"--lags {args.lags}: must be >= 0")
+        raise UserError(f"--lags {args.lags}: must be >= 0")
     try:
         rf, report = fit_rf(table, n_lags=args.lags, lag_layout=args.lag_layout,
                             use_A3=args.A3, lag_bounds=(lo, hi),
                             constraints="none" if args.no_constraints else "quasi-steady")
     except ValueError as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
     header = (f"RF coefficients fitted by taichi-flutter fit-rf to {args.fd}\n"
               f"lags: {args.lags}, layout: {rf.lag_layout}, A3: {args.A3}, lag bounds: {lo}:{hi}")
     save_rf_toml(args.output, rf, header=header)

@@ -10,12 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter.commands._common import parse_range, write_json  # noqa: F401 (parse_range re-exported)
-
-
-def _user_error(msg):
-    from taichi_flutter.errors import UserError
-
-    return UserError(msg)
+from taichi_flutter.errors import UserError
 
 
 def add_section_args(p, fd_help: str):
@@ -41,7 +36,7 @@ def section_from_args(args):
         return Section(B=args.B, m=args.m, I=args.I, fh=args.fh, fa=args.fa, xi_h=args.xi, xi_a=args.xi,
                        rho=args.rho, a=args.a, xa=args.xa)
     except ValueError as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
 
 
 def load_aero(spec: str, extrapolate: bool = False):
@@ -58,7 +53,7 @@ def load_aero(spec: str, extrapolate: bool = False):
             return load_rf_toml(path, extrapolate=extrapolate)
         return read_fd_csv(path, extrapolate=extrapolate)
     except (FDDataError, ValueError) as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
 
 
 def rf_for_time_domain(aero, n_lags=2):
@@ -75,7 +70,7 @@ def rf_for_time_domain(aero, n_lags=2):
 def amplitude_arg(aero, amplitude_deg):
     if amplitude_deg is None:
         if getattr(aero, "amplitudes", None) is not None and len(aero.amplitudes) > 1:
-            raise _user_error(f"{aero.source_path}: amplitude-dependent data "
+            raise UserError(f"{aero.source_path}: amplitude-dependent data "
                               f"({np.rad2deg(aero.amplitudes[0]):.4g}..{np.rad2deg(aero.amplitudes[-1]):.4g} deg):"
                               " give --amplitude DEG")
         return None
@@ -90,14 +85,14 @@ def run(args) -> int:
     amp = amplitude_arg(aero, args.amplitude)
     speeds = parse_range(args.speeds, "--speeds") if args.speeds else default_speeds(section, aero)
     if np.any(speeds <= 0):
-        raise _user_error(f"--speeds: wind speeds must be positive (got {speeds.min()})")
+        raise UserError(f"--speeds: wind speeds must be positive (got {speeds.min()})")
     payload = {"method": args.method, "fd": args.fd, "section": section.to_dict(),
                "amplitude_deg": args.amplitude, "units": {"critical_speed": "m/s", "critical_frequency": "Hz",
                                                           "frequency": "Hz", "damping_ratio": "-"}}
     try:
         res = flutter_analysis(section, aero, speeds, amplitude=amp)
     except ValueError as exc:
-        raise _user_error(str(exc)) from None
+        raise UserError(str(exc)) from None
     if args.method == "pk":
         payload.update(res.to_json())
     else:

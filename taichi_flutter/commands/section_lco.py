@@ -11,8 +11,9 @@ import sys
 import numpy as np
 
 from taichi_flutter.commands._common import write_json
-from taichi_flutter.commands.section_flutter import (_user_error, add_section_args, load_aero, parse_range,
+from taichi_flutter.commands.section_flutter import (add_section_args, load_aero, parse_range,
                                                      rf_for_time_domain, section_from_args)
+from taichi_flutter.errors import UserError
 
 
 def run(args) -> int:
@@ -24,7 +25,7 @@ def run(args) -> int:
     section = section_from_args(args)
     aero = load_aero(args.fd, args.extrapolate)
     if getattr(aero, "amplitudes", None) is None or len(aero.amplitudes) < 2:
-        raise _user_error(f"{args.fd}: LCO analysis needs amplitude-dependent data (two levels or more)")
+        raise UserError(f"{args.fd}: LCO analysis needs amplitude-dependent data (two levels or more)")
     speeds = parse_range(args.speeds, "--speeds")
     lo, hi = np.rad2deg(aero.amplitudes[[0, -1]])
     amps_deg = parse_range(args.amplitudes, "--amplitudes") if args.amplitudes else np.arange(lo, hi + 1e-9, 0.25)
@@ -38,7 +39,7 @@ def run(args) -> int:
         try:
             fd = lco_frequency_domain(section, aero, speeds, np.deg2rad(amps_deg))
         except ValueError as exc:
-            raise _user_error(str(exc)) from None
+            raise UserError(str(exc)) from None
         payload["frequency_domain"] = {
             "stable_amplitude_deg": np.rad2deg(fd.stable_amplitude),
             "unstable_amplitude_deg": np.rad2deg(fd.unstable_amplitude),
