@@ -90,6 +90,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.summarise:
         old = json.loads(Path(args.summarise).read_text())
+        old.pop("partial", None)
         out = dict(old, **summarise(old["per_configuration"], old["frequency_domain_s"], args))
         Path(args.json).write_text(json.dumps(out, indent=2, default=float))
         print(json.dumps({k: v for k, v in out.items() if k != "per_configuration"}, indent=1, default=float))
@@ -157,6 +158,8 @@ def main(argv=None):
                                 damped_limit(sb.omega_max, rayleigh_damping_ratio(sb.omega_max,
                                                                                   *factory.solver.rayleigh))))
                         rows.append(row)
+                        Path(args.json).write_text(json.dumps(dict(partial=True, per_configuration=rows,
+                                                                   frequency_domain_s=fd_s), indent=2, default=float))
                         print(f"{geometry:18s} xi={xi:<6g} C={C:2d} {row['layout']:11s}: dt {run.dt * 1e3:.3f} ms, "
                               f"{run.throughput:8.0f} case-steps/s, {row['wall_s_per_sim_s']:.3f} wall s per sim s "
                               f"({row['wall_s_per_sim_s_per_case']:.4f} per case), compile "
@@ -190,7 +193,7 @@ def summarise(rows, fd_s, args) -> dict:
     out["damped_s_per_sim_s"] = d
     out["damped_cost_ratio"] = d / u if (u and d) else None
     uc, dc = pick(ld, 0.0, 8), pick(ld, damped, 8)
-    if uc and dc:  # CPU seconds per simulated second
+    if uc and dc and all("cpu_s" in r for r in uc + dc):  # CPU seconds per simulated second
         cpu_per_sim = lambda sel: min(r["cpu_s"] / r["simulated_s"] for r in sel)  # noqa: E731
         out["damped_cost_ratio_cpu"] = cpu_per_sim(dc) / cpu_per_sim(uc)
     speedups = {}
