@@ -81,6 +81,10 @@ def test_study_bad_input_exits_2(tmp_path, capsys):
     assert rc == 2 and "--scheduler" in capsys.readouterr().err and not (tmp_path / "w").exists()
 
 
+class Interrupted(Exception):
+    pass
+
+
 QUICK = ["study", str(MODEL), "--rf", str(RF), "--speeds", "85:105:5", "--modes", "50", "--quick",
          "--duration", "10", "--dampings", "0.003", "--no-progress"]
 
@@ -134,29 +138,55 @@ def test_concurrent_study_equals_sequential(sequential_and_concurrent):
 
 
 @pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
-def test_failed_batch_named_others_kept(sequential_and_concurrent, tmp_path):
-    """Two batches on the executor, one of them a spec file that does not parse: BatchesFailed names that
-    batch (and its log), the other batch runs to the end and its results file equals the study's bit for bit."""
+def test_failed_batch_named_others_kept_interrupted_resumed(sequential_and_concurrent, tmp_path, monkeypatch):
+    """Two batches on the executor with --reuse: one interrupted after its first checkpoint (t = 5 s of 10), the
+    other a spec file that does not parse. BatchesFailed names the broken batch (and its log); the
+    interrupted one resumes from its checkpoint in its `run --spec --resume` subprocess and equals the
+    study's uninterrupted batch to 1e-12 of each channel's peak (the restart is bitwise,
+    tests/time/test_results_file.py; the tolerance is tests/runs/test_study_batches.py's, whose resume takes
+    the same checkpoint path; the segments' times may differ in the last bits)."""
+    from dataclasses import replace
+
+    from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.runs.spec import dump_spec, load_spec
     from taichi_flutter.study.batches import BatchesFailed, StudyBatch, run_batches
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.time_cases import BatchPlan
-    from taichi_flutter.model.toml_io import load_model
-    from taichi_flutter.time.results import read_results
+    from taichi_flutter.time import results as results_module
+    from taichi_flutter.time.results import read_checkpoint, read_results
 
     _, con = sequential_and_concurrent
-    config = StudyConfig(str(MODEL), str(RF), [85.0, 95.0, 105.0], dampings=(0.003,), duration=10.0)
+    config = StudyConfig(str(MODEL), str(RF), [85.0, 95.0, 105.0], dampings=(0.003,), duration=10.0, reuse=True)
     batches = []
     for geom in ("stress-stiffening", "large-deformation"):
-        spec = load_spec(con / f"results_{geom}_xi0.003.spec.toml")
+        spec = replace(load_spec(con / f"results_{geom}_xi0.003.spec.toml"), checkpoint_every=5.0)
         batches.append(StudyBatch(geom, 0.003, BatchPlan(spec, None), tmp_path / f"results_{geom}_xi0.003.h5"))
-    dump_spec(batches[0].plan.spec, batches[0].spec_path)
+    first = batches[0]
+    dump_spec(first.plan.spec, first.spec_path)
     batches[1].spec_path.write_text("spec_version = [\n")
+    real = results_module.write_checkpoint
+
+    def write_then_die(*args, **kw):
+        real(*args, **kw)
+        raise Interrupted
+
+    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
+    with pytest.raises(Interrupted):
+        main(["run", "--spec", str(first.spec_path), "-o", str(first.path), "--quiet"])
+    monkeypatch.setattr(results_module, "write_checkpoint", real)
+    t_ck = read_checkpoint(tmp_path / "results_stress-stiffening_xi0.003.ckpt.h5")[1]["state"].t
+    assert not first.path.exists() and 0 < t_ck < 10
     logs = []
     with pytest.raises(BatchesFailed) as err:
         run_batches(load_model(MODEL), config, batches, workers=2, log=logs.append)
     assert list(err.value.failures) == ["large-deformation xi = 0.003"]
     assert "results_large-deformation_xi0.003.log" in err.value.failures["large-deformation xi = 0.003"]
     assert any("large-deformation xi = 0.003: FAILED" in s for s in logs)
+    assert "stress-stiffening xi = 0.003: resuming the batch from its checkpoint" in logs
     a, b = (read_results(d / "results_stress-stiffening_xi0.003.h5") for d in (tmp_path, con))
-    np.testing.assert_array_equal(a.recorders["mid_span"].data, b.recorders["mid_span"].data)
+    assert a.attrs["resumed_from_time"] == pytest.approx(t_ck, rel=1e-12)
+    for rec in ("mid_span", "deck"):
+        x, y = a.recorders[rec], b.recorders[rec]
+        assert x.data.shape == y.data.shape
+        scale = np.maximum(np.abs(y.data).max(axis=(0, 1)), 1e-3)
+        assert np.all(np.abs(x.data - y.data).max(axis=(0, 1)) <= 1e-12 * scale), rec
