@@ -63,10 +63,10 @@ def _to_aero(data: np.ndarray) -> np.ndarray:
 @dataclass
 class BatchPlan:
     """One study batch as the run layer runs it: its run spec (the LCO starts' motions in the file it names)
-    and the frequency-domain modes its perturbation resolves in."""
+    and the frequency-domain modes its perturbation was chosen in."""
 
     spec: object
-    modes: object
+    modes: object  # the frequency-domain problem's modes (the perturbation's mode number is one of them)
 
 
 def study_load_case(model) -> str | None:
@@ -155,7 +155,7 @@ def time_case(model, config, plan: BatchPlan, path, progress=None, log=None) -> 
     resume = bool(config.reuse) and checkpoint_spec_sha256(path) == spec.sha256()
     if resume and log:
         log(f"{geometry} xi = {damping:g}: resuming the batch from its checkpoint")
-    batch = prepare(spec, modes=plan.modes)
+    batch = prepare(spec)  # its own modal analysis, as `run --spec` of the spec: the same records either way
     if log:
         log(f"{geometry} xi = {damping:g} starts: " + ", ".join(
             f"{c.wind_speed:g} m/s {c.start} {np.rad2deg(c.start_amplitude):.3g} deg" for c in spec.cases))
