@@ -65,7 +65,7 @@ def register(sub):
                    help="simulated seconds between the checkpoints of a time-domain batch (default 60)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="time-domain batches at a time, each a 'taichi-flutter run --spec' process on a local Dask "
-                        "cluster with the cores split between them (default: the cores, at most the batches; "
+                        "cluster with the cores split between them (default: half the cores, at most the batches; "
                         "1: one after another in this process)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the batches on the workers of an existing Dask scheduler (OUTDIR and the model and "

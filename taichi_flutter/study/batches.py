@@ -45,11 +45,14 @@ class BatchesFailed(RuntimeError):
 
 
 def study_workers(workers: int | None, n_batches: int) -> int:
-    """Batches at a time: ``workers`` (default: the cores this process may use), at most the batches (a
-    worker without a batch would only take its share of the cores)."""
+    """Batches at a time: ``workers``, at most the batches (a worker without a batch would only take its share
+    of the cores). Default: half the cores this process may use (at least 1), since each concurrent batch
+    costs a subprocess start and a modal analysis, and on 2 cores two 1-thread batches side by side were no
+    faster than one after the other (docs/study.md)."""
     from taichi_flutter.runs.dask_executor import machine_cores
 
-    return max(1, min(int(workers) if workers is not None else machine_cores(), n_batches))
+    default = max(1, machine_cores() // 2)
+    return max(1, min(int(workers) if workers is not None else default, n_batches))
 
 
 def run_batches(model, config, batches: list, *, workers: int | None = None, scheduler: str | None = None,
