@@ -6,7 +6,10 @@
   amplitudes within 1 %, frequency within 0.5 %, and the frequency difference equal to Newmark's closed-form
   period elongation ``Omega / (2 atan(Omega / 2)) - 1`` (1.31e-3) within 1e-4. The explicit run uses the
   options of tests/cli/test_run_cli.py (2 cases, large deformation, damping, the same recorder) so that its
-  kernels come from the offline cache; the implicit runs compile nothing new.
+  kernels come from the offline cache; the implicit runs compile nothing new. The explicit side applies
+  Rayleigh damping as the implicit solver does (``--damping-model rayleigh``): the default low-pass model
+  delays the ``beta K v`` force, which raises a mode's frequency by about ``beta omega^2 / (2 omega_c)``
+  (1.5e-4 here, measured), the size of this test's 1e-4 budget (docs/explicit-solver.md).
 * The results file: the explicit file's reader, layout and per-case parameters, plus the integrator and its
   parameters as attributes; the JSON summary.
 * A 2-case HHT run through the process pool equals the two cases run singly (bitwise).
@@ -59,7 +62,7 @@ def pair(tmp_path_factory):
     duration = round(PERIODS * period, 3)
     h = period / PER
     ex, im = d / "explicit.h5", d / "newmark.h5"
-    assert main(cli(ex, "large-deformation", duration, "--dt", "auto")) == 0
+    assert main(cli(ex, "large-deformation", duration, "--dt", "auto", "--damping-model", "rayleigh")) == 0
     assert main(cli(im, "large-deformation", duration, "--integrator", "newmark", "--dt", f"{h:.9g}",
                     "--processes", "1", "--json", str(d / "newmark.json"), record_every="1")) == 0
     return {"explicit": read_results(ex), "implicit": read_results(im), "h": float(f"{h:.9g}"), "file": im,

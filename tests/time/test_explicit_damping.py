@@ -12,7 +12,7 @@ from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 from taichi_flutter.time.explicit_stability import damped_limit, lowpass_limit, lowpass_step_matrix
 
-from test_explicit_solver import cantilever
+from tests.helpers.models import unit_cantilever
 
 
 def _discrete_ratio(omega, dt, alpha, beta, cutoff):
@@ -71,7 +71,7 @@ def test_free_decay_of_three_modes(model):
     and the one between them; lowpass: w_c = 20 x w_3, so (w/w_c)^2 <= 0.25 % and the two Rayleigh modes
     are exact by the correction; the rest is the central-difference lag, O(w dt)); the low-pass run takes
     a step at least 3x longer than the Rayleigh one."""
-    model_ = cantilever(10)
+    model_ = unit_cantilever(10)
     system = StructuralSystem(model_)
     modes = modal_analysis(system, 6, geometry="linear")
     w = modes.omega
