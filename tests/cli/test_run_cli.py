@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from taichi_flutter.cli import main
-from taichi_flutter.time import results as results_module
 from taichi_flutter.time.results import file_sha256, read_checkpoint, read_results
 from tests.helpers.paths import SMALL_MODEL as MODEL, SYNTHETIC_RF as RF
+from tests.helpers.interrupt import interrupted_after_first_checkpoint
 
 MID = 6  # deck node at x = 0 (mid-span)
 
@@ -83,9 +83,6 @@ def test_bad_input_exit_code_2(tmp_path, capsys, extra, needles):
     assert not (tmp_path / "x.h5").exists()
 
 
-class Interrupted(Exception):
-    pass
-
 
 @pytest.fixture()
 def same_modes(monkeypatch):
@@ -112,16 +109,8 @@ def test_resume_equals_uninterrupted(tmp_path, monkeypatch, same_modes):
     a, b = tmp_path / "a.h5", tmp_path / "b.h5"
     assert main(base(a, "0.6", "--checkpoint-every", "0.2")) == 0
 
-    real = results_module.write_checkpoint
-
-    def write_then_die(*args, **kw):
-        real(*args, **kw)
-        raise Interrupted
-
-    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
-    with pytest.raises(Interrupted):
+    with interrupted_after_first_checkpoint(monkeypatch):
         main(base(b, "0.6", "--checkpoint-every", "0.2"))
-    monkeypatch.setattr(results_module, "write_checkpoint", real)
     assert not b.exists()
     part, ck, _ = read_checkpoint(tmp_path / "b.ckpt.h5")
     assert part.attrs["complete"] is False and ck["state"].t == pytest.approx(0.2, abs=part.attrs["dt"])
@@ -175,16 +164,8 @@ def test_wind_cases_and_resume_with_lag_states(tmp_path, monkeypatch, same_modes
     pl = ra.plugins[0]
     assert pl["name"] == "SelfExcitedForces" and [c["speed"] for c in pl["report"]["cases"]] == [20, 20, 40, 40]
     assert pl["tracked_amplitude"].shape == (4, len(pl["deck_node_id"]))
-    real = results_module.write_checkpoint
-
-    def write_then_die(*args, **kw):
-        real(*args, **kw)
-        raise Interrupted
-
-    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
-    with pytest.raises(Interrupted):
+    with interrupted_after_first_checkpoint(monkeypatch):
         main(base(b, "0.5", *wind))
-    monkeypatch.setattr(results_module, "write_checkpoint", real)
     assert main(base(b, "0.5", *wind, "--resume")) == 0
     rb = read_results(b)
     _same(ra, rb)

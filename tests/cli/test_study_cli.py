@@ -11,6 +11,7 @@ import pytest
 
 from taichi_flutter.cli import main
 from tests.helpers.paths import SMALL_MODEL as MODEL, SYNTHETIC_RF as RF
+from tests.helpers.interrupt import interrupted_after_first_checkpoint
 
 
 def test_quick_study_writes_every_file(tmp_path):
@@ -75,9 +76,6 @@ def test_study_bad_input_exits_2(tmp_path, capsys):
                "tcp://127.0.0.1:1", "-o", str(tmp_path / "w")])
     assert rc == 2 and "--scheduler" in capsys.readouterr().err and not (tmp_path / "w").exists()
 
-
-class Interrupted(Exception):
-    pass
 
 
 QUICK = ["study", str(MODEL), "--rf", str(RF), "--speeds", "85:105:5", "--modes", "50", "--quick",
@@ -147,7 +145,6 @@ def test_failed_batch_named_others_kept_interrupted_resumed(sequential_and_concu
     from taichi_flutter.study.batches import BatchesFailed, StudyBatch, run_batches
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.time_cases import BatchPlan
-    from taichi_flutter.time import results as results_module
     from taichi_flutter.time.results import read_checkpoint, read_results
 
     _, con = sequential_and_concurrent
@@ -159,16 +156,8 @@ def test_failed_batch_named_others_kept_interrupted_resumed(sequential_and_concu
     first = batches[0]
     dump_spec(first.plan.spec, first.spec_path)
     batches[1].spec_path.write_text("spec_version = [\n")
-    real = results_module.write_checkpoint
-
-    def write_then_die(*args, **kw):
-        real(*args, **kw)
-        raise Interrupted
-
-    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
-    with pytest.raises(Interrupted):
+    with interrupted_after_first_checkpoint(monkeypatch):
         main(["run", "--spec", str(first.spec_path), "-o", str(first.path), "--quiet"])
-    monkeypatch.setattr(results_module, "write_checkpoint", real)
     t_ck = read_checkpoint(tmp_path / "results_stress-stiffening_xi0.003.ckpt.h5")[1]["state"].t
     assert not first.path.exists() and 0 < t_ck < 10
     logs = []

@@ -13,16 +13,13 @@ import pytest
 
 from taichi_flutter.cli import main
 from taichi_flutter.runs.spec import load_spec
-from taichi_flutter.time import results as results_module
 from taichi_flutter.time.results import read_checkpoint, read_results
+from tests.helpers.interrupt import interrupted_after_first_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models/small_suspension/model.toml"
 RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
 
-
-class Interrupted(Exception):
-    pass
 
 
 def study(out, *extra):
@@ -45,16 +42,8 @@ def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
     assert list(rc.cases["start"]) == list(ra.cases["start"]) and "lco" in list(ra.cases["start"])
     for rec in ("mid_span", "deck"):
         assert np.array_equal(ra.recorders[rec].data, rc.recorders[rec].data), rec
-    real = results_module.write_checkpoint
-
-    def write_then_die(*args, **kw):
-        real(*args, **kw)
-        raise Interrupted
-
-    monkeypatch.setattr(results_module, "write_checkpoint", write_then_die)
-    with pytest.raises(Interrupted):
+    with interrupted_after_first_checkpoint(monkeypatch):
         main(study(b))
-    monkeypatch.setattr(results_module, "write_checkpoint", real)
     assert not (b / name).exists()
     part, ck, _ = read_checkpoint(b / "results_stress-stiffening_xi0.003.ckpt.h5")
     assert part.attrs["complete"] is False and 0 < ck["state"].t < 30
