@@ -127,20 +127,28 @@ def parse_amplitudes(text: str, where: str) -> tuple[np.ndarray, str]:
     return vals * scale, si
 
 
+def _key_values(text: str, where: str, keys: tuple, usage: str) -> dict:
+    """``key=value,key=value`` of an option -> dict; a part without '=', an unknown key or a key given twice
+    is a UserError naming the option and the text."""
+    out = {}
+    for part in text.split(","):
+        if "=" not in part:
+            raise UserError(f"{where}: {part.strip()!r} is not key=value; use {usage}")
+        k, v = (s.strip() for s in part.split("=", 1))
+        if k not in keys:
+            raise UserError(f"{where}: unknown key {k!r} (keys: {', '.join(keys)})")
+        if k in out:
+            raise UserError(f"{where}: key {k!r} given twice")
+        out[k] = v
+    return out
+
+
 def parse_perturb(text: str) -> list[Perturbation]:
     """One ``--perturb`` text -> one :class:`Perturbation` per amplitude."""
     where = f"--perturb {text!r}"
-    f = {}
-    for part in text.split(","):
-        if "=" not in part:
-            raise UserError(f"{where}: {part.strip()!r} is not key=value; use mode=LABEL,amplitude=VALUE[UNIT]"
-                            f"[,dof=D][,node=ID][,kind=displacement|velocity], e.g. mode=T-S-1,amplitude=0.5deg")
-        k, v = (s.strip() for s in part.split("=", 1))
-        if k not in ("mode", "amplitude", "dof", "node", "kind"):
-            raise UserError(f"{where}: unknown key {k!r} (keys: mode, amplitude, dof, node, kind)")
-        if k in f:
-            raise UserError(f"{where}: key {k!r} given twice")
-        f[k] = v
+    f = _key_values(text, where, ("mode", "amplitude", "dof", "node", "kind"),
+                    "mode=LABEL,amplitude=VALUE[UNIT][,dof=D][,node=ID][,kind=displacement|velocity], e.g. "
+                    "mode=T-S-1,amplitude=0.5deg")
     for k in ("mode", "amplitude"):
         if not f.get(k):
             raise UserError(f"{where}: missing {k}=...; e.g. --perturb mode=T-S-1,amplitude=0.5deg")
@@ -161,15 +169,8 @@ def parse_perturb(text: str) -> list[Perturbation]:
 
 def parse_record(text: str, k: int) -> RecorderSpec:
     where = f"--record {text!r}"
-    f = {}
-    for part in text.split(","):
-        if "=" not in part:
-            raise UserError(f"{where}: {part.strip()!r} is not key=value; use nodes=GROUP|mid|all|ID+ID,"
-                            f"dofs=uz+rx,every=0.02s|STEPS[,name=NAME]")
-        key, v = (s.strip() for s in part.split("=", 1))
-        if key not in ("nodes", "dofs", "every", "name"):
-            raise UserError(f"{where}: unknown key {key!r} (keys: nodes, dofs, every, name)")
-        f[key] = v
+    f = _key_values(text, where, ("nodes", "dofs", "every", "name"),
+                    "nodes=GROUP|mid|all|ID+ID,dofs=uz+rx,every=0.02s|STEPS[,name=NAME]")
     if not f.get("nodes"):
         raise UserError(f"{where}: missing nodes=...")
     dofs = tuple(d for d in f.get("dofs", "ux+uy+uz+rx+ry+rz").split("+") if d)
