@@ -18,6 +18,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from taichi_flutter.model.toml_io import read_text
 from taichi_flutter.model.validation import Checker, ModelError
 
 PARAMS_FORMAT = "taichi-flutter-suspension-bridge"
@@ -198,11 +199,7 @@ def load_bridge_params(path: str | Path) -> BridgeParams:
     """Read and check a ``bridge.toml`` parameters file."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(str(path), "file", f"cannot be read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(read_text(path))
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(str(path), "TOML", f"syntax error: {exc}") from None
     return bridge_params_from_dict(data, str(path))

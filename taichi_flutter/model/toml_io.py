@@ -34,11 +34,15 @@ _TOP_KEYS = {
 def load_model(path: str | Path) -> Model:
     """Read and validate a model file."""
     path = Path(path)
+    return loads_model(read_text(path), source=str(path))
+
+
+def read_text(path: Path) -> str:
+    """The text of an input file; an unreadable one is a ModelError naming it."""
     try:
-        text = path.read_text()
+        return path.read_text()
     except OSError as exc:
         raise ModelError(str(path), "file", f"cannot be read ({exc.strerror})") from None
-    return loads_model(text, source=str(path))
 
 
 def loads_model(text: str, source: str = "<string>") -> Model:
@@ -127,6 +131,12 @@ class _ModelReader:
             self.ck.fail(entry, f"unknown node id {nid}")
         return self.index_of[nid]
 
+    def element_nodes(self, nn, entry) -> list:
+        """The two node indices of an element's ``nodes = [id, id]``."""
+        if not isinstance(nn, list) or len(nn) != 2:
+            self.ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
+        return [self.node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
+
     def groups(self) -> dict:
         """{name: node indices}."""
         ck, data, node_ref = self.ck, self.data, self.node_ref
@@ -175,7 +185,7 @@ class _ModelReader:
         return sections
 
     def beams(self, sections: dict) -> BeamSet:
-        ck, data, node_ref, coords = self.ck, self.data, self.node_ref, self.coords
+        ck, data, coords = self.ck, self.data, self.coords
         section_index = {s: i for i, s in enumerate(sections)}
         beams_in = data.get("beams") or []
         nb = len(beams_in)
@@ -189,9 +199,7 @@ class _ModelReader:
             b_ids[i] = ck.integer(ck.require(b, "id", entry), f"{entry}.id")
             entry = f"beams[{i}] (id {b_ids[i]})"
             nn = ck.require(b, "nodes", entry)
-            if not isinstance(nn, list) or len(nn) != 2:
-                ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
-            b_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
+            b_nodes[i] = self.element_nodes(nn, entry)
             sec = ck.require(b, "section", entry)
             if sec not in section_index:
                 ck.fail(f"{entry}.section", f"unknown section {sec!r}")
@@ -211,7 +219,7 @@ class _ModelReader:
     def trusses(self, materials: dict) -> TrussSet:
         """Trusses and cables; the prestress (tension, initial strain or unstressed length) as the
         unstressed length."""
-        ck, data, node_ref, coords = self.ck, self.data, self.node_ref, self.coords
+        ck, data, coords = self.ck, self.data, self.coords
         tr_in = data.get("trusses") or []
         nt = len(tr_in)
         t_ids = np.empty(nt, dtype=np.int64)
@@ -225,9 +233,7 @@ class _ModelReader:
             t_ids[i] = ck.integer(ck.require(t, "id", entry), f"{entry}.id")
             entry = f"trusses[{i}] (id {t_ids[i]})"
             nn = ck.require(t, "nodes", entry)
-            if not isinstance(nn, list) or len(nn) != 2:
-                ck.fail(f"{entry}.nodes", f"expected two node ids, got {nn!r}")
-            t_nodes[i] = [node_ref(v, f"{entry}.nodes[{k}]") for k, v in enumerate(nn)]
+            t_nodes[i] = self.element_nodes(nn, entry)
             length = float(np.linalg.norm(coords[t_nodes[i, 1]] - coords[t_nodes[i, 0]]))
             if length <= 1e-9:
                 ck.fail(f"{entry}.nodes", f"zero-length element (nodes {nn[0]} and {nn[1]} coincide)")
