@@ -234,10 +234,21 @@ def _failed_cases(batches: list[SweepBatch], outcomes: dict) -> list:
     return out
 
 
-def _watch_checkpoints(batches: list[SweepBatch], outcomes: dict, progress, stop, interval: float = 2.0):
-    """Report the steps of running batches from their checkpoint files until ``stop`` is set."""
+def _checkpoint_case_steps(b: SweepBatch) -> int | None:
+    """Cases x steps that batch ``b``'s checkpoint holds (None: no readable checkpoint)."""
     import h5py
 
+    from taichi_flutter.runs.explicit_driver import checkpoint_path
+
+    try:
+        with h5py.File(checkpoint_path(b.output), "r") as f:  # written elsewhere and renamed into place
+            return int(f.attrs.get("step", 0)) * int(f.attrs.get("n_cases", 0))
+    except OSError:
+        return None
+
+
+def _watch_checkpoints(batches: list[SweepBatch], outcomes: dict, progress, stop, interval: float = 2.0):
+    """Report the steps of running batches from their checkpoint files until ``stop`` is set."""
     from taichi_flutter.runs.explicit_driver import checkpoint_path
 
     seen: dict = {}
@@ -248,14 +259,14 @@ def _watch_checkpoints(batches: list[SweepBatch], outcomes: dict, progress, stop
                 continue
             try:
                 mtime = path.stat().st_mtime_ns
-                if seen.get(b.name) == mtime:
-                    continue
-                with h5py.File(path, "r") as f:  # written elsewhere and renamed into place: never half-written
-                    steps = int(f.attrs.get("step", 0)) * int(f.attrs.get("n_cases", 0))
             except OSError:
                 continue
-            seen[b.name] = mtime
-            progress.running(b.name, steps)
+            if seen.get(b.name) == mtime:
+                continue
+            steps = _checkpoint_case_steps(b)
+            if steps is not None:
+                seen[b.name] = mtime
+                progress.running(b.name, steps)
 
 
 def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> SweepSummary:
@@ -283,6 +294,10 @@ def run_sweep(opts: SweepOptions, *, stream=None, dt: float | None = None) -> Sw
     progress = SweepProgress(n_cases, cases_done=sum(b.n_cases for b in skipped), stream=stream,
                              enabled=not opts.quiet,
                              total_case_steps=sum(b.n_cases * n_steps_of(b.spec, float(b.spec.dt)) for b in todo))
+    for b in todo:
+        before = _checkpoint_case_steps(b)
+        if before:
+            progress.resumed(b.name, before)
     outcomes, workers = {}, 0
     if todo:
         tasks = [BatchTask(b.name, b.spec_path, b.spec.sha256(), b.output, b.n_cases,

@@ -5,7 +5,9 @@ from their checkpoint files (``step`` of the checkpoint's root attributes, writt
 ``checkpoint_every`` of simulated time), so a sweep of a few long batches shows progress before the first
 one ends. On a terminal the line is redrawn in place (at most once a second); otherwise one plain line per
 finished batch, so a log file shows the sweep's progress too. The rate counts the case-steps run by this
-sweep (batches skipped on a rerun, and the part of a resumed batch done before, do not count).
+sweep (batches skipped on a rerun, and the part of a resumed batch done before, do not count): the part
+done before is what the batch's checkpoint held when the sweep started (``resumed``), not what the
+progress watcher first saw, which on a slow machine may be the batch's last checkpoint.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ class SweepProgress:
         self.enabled, self.min_interval = bool(enabled), float(min_interval)
         self.t0 = time.perf_counter()
         self._width, self._last = 0, -1e9
-        self._running: dict = {}   # batch -> (case-steps when first seen, case-steps now)
+        self._running: dict = {}   # batch -> (case-steps done before this sweep, case-steps now)
         self._lock = threading.Lock()
 
     def note(self, text: str):
@@ -82,10 +84,15 @@ class SweepProgress:
             self.stream.write(text + "\n")
         self.stream.flush()
 
+    def resumed(self, batch: str, case_steps: int):
+        """A batch to run had done ``case_steps`` (its checkpoint) before this sweep started."""
+        with self._lock:
+            self._running[batch] = (int(case_steps), int(case_steps))
+
     def running(self, batch: str, case_steps: int):
         """A running batch has done ``case_steps`` (from its checkpoint)."""
         with self._lock:
-            first, _ = self._running.get(batch, (int(case_steps), 0))
+            first, _ = self._running.get(batch, (0, 0))
             self._running[batch] = (first, int(case_steps))
             self._draw(force=False)
 

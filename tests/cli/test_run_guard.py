@@ -149,6 +149,20 @@ def test_study_sigint_one_line(tmp_path):
     assert last == "taichi-flutter study: interrupted; finished parts are kept: rerun with --reuse"
 
 
+def _spawned_children(pid: int) -> int:
+    """Child processes of ``pid`` started by multiprocessing's spawn, read from /proc (``ps`` cuts its
+    argument column to the terminal width, which hid ``spawn_main`` on a machine with a longer venv path)."""
+    n = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid and b"spawn_main" in (stat.parent / "cmdline").read_bytes():
+                n += 1
+        except (OSError, ValueError, IndexError):
+            continue
+    return n
+
+
 def test_implicit_pool_sigint_to_the_process_group(tmp_path):
     """Ctrl-C reaches the whole process group: the implicit integrator's worker processes and its progress
     manager leave it to the parent, which stops them: exit 130, one line, nothing left. (Before, workers
@@ -161,10 +175,10 @@ def test_implicit_pool_sigint_to_the_process_group(tmp_path):
     p = _cli(argv, start_new_session=True)
     t0 = time.time()
     while time.time() - t0 < 240 and p.poll() is None:  # until both workers run
-        kids = sp.run(["ps", "-o", "args=", "--ppid", str(p.pid)], capture_output=True, text=True).stdout
-        if kids.count("spawn_main") >= 3:  # the manager and two workers
+        if _spawned_children(p.pid) >= 3:  # the manager and two workers
             break
         time.sleep(0.2)
+    assert p.poll() is None and _spawned_children(p.pid) >= 3, "the pool's processes did not start in 240 s"
     time.sleep(2.0)
     os.killpg(p.pid, signal.SIGINT)
     try:
