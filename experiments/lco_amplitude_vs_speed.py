@@ -23,7 +23,7 @@ coverage (record / tau), drift per cycle, settled, f0 and the difference to the 
 the same damping; the paper's reading (agreement below ~4 deg; large deformation < stress stiffening <
 frequency domain above) is left to the numbers.
 
-Cost: reading the study, a few seconds (the study itself: ~1 h, see paper_study.py).
+Cost: reading the study, a few seconds (the study itself: ~10 min, see paper_study.py).
 
 Output (``--out``): ``fig14_lco_amplitude.png``, ``lco_amplitude_vs_speed.json``.
 """

@@ -8,7 +8,7 @@ What it is
 ----------
 * :func:`paper_config` -- the study's configuration: the shipped synthetic truss RF model
   (``models/aero/truss_girder_synthetic_rf.toml``), speeds 24:44:2 m/s undamped and 30:44:2 m/s at
-  xi = 0.3 % (Rayleigh on V-S-1 and T-S-1; the damped batches run at a ~5x smaller explicit step), 300 s
+  xi = 0.3 % (Rayleigh on V-S-1 and T-S-1, low-pass stiffness damping: docs/explicit-solver.md), 300 s
   per case, each speed started in the frequency-domain LCO's flutter-branch motion (``start = "lco"``),
   stress stiffening and large deformation; ``quick``: 24, 34, 44 m/s, 120 s, xi = 0 only (a smoke run;
   60 s, the study command's ``--quick``, is too short on this bridge: see taichi_flutter/study/paper.py).
@@ -23,8 +23,8 @@ What it is
   LCO's span-wise shape (from the summary where the study stored it, else recomputed once with
   :func:`~taichi_flutter.study.frequency_cases.frequency_cases` and cached in the study directory).
 
-Cost: the full study ~1 h on the 2-core machine (frequency domain ~2 min per damping, 4 explicit batches:
-the damped ones at 0.19 ms steps); ``--quick`` a few minutes; loading a finished study a few seconds.
+Cost: the full study 11 min 20 s on the quiet 2-core machine, warm kernel cache, batches one after another
+(docs/results.md, Run time); ``--quick`` a few minutes; loading a finished study a few seconds.
 
 Output: this module writes only what :func:`run_study` writes (``summary.json``, ``report.md``, figures,
 ``results_<geometry>_xi<damping>.h5``) and, when recomputed, ``fd_lco_span_xi<damping>.json``.

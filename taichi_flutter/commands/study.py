@@ -9,8 +9,8 @@ cases, self-excited forces with a live amplitude tracker, each speed started in 
 flutter-branch motion (``--start perturbation``: from a small perturbation in T-S-1). Then the
 analysis (stable amplitudes, means, spans, spectra, harmonics, aerodynamic work) and OUTDIR/ with
 summary.json, report.md, figures (PNG) and results_<geometry>.h5. ``--quick``: three speeds of the list,
-100 s per case, xi = 0 only (cases 1, 3, 4: a smoke run of a few minutes on 2 cores; the damped batches
-have a 5x smaller step). The expected run time is printed first. The time-domain batches run concurrently,
+100 s per case, xi = 0 only (cases 1, 3, 4: a smoke run of a few minutes on 2 cores). The expected run
+time is printed first. The time-domain batches run concurrently,
 ``--workers`` at a time, each in its own ``taichi-flutter run --spec`` process (``--workers 1``: one after
 another in this process); the results are the same bit for bit.
 Details: ``docs/study.md``.
@@ -65,8 +65,9 @@ def register(sub):
                    help="simulated seconds between the checkpoints of a time-domain batch (default 60)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="time-domain batches at a time, each a 'taichi-flutter run --spec' process on a local Dask "
-                        "cluster with the cores split between them (default: half the cores, at most the batches; "
-                        "1: one after another in this process)")
+                        "cluster with the cores split between them (default: the cores when every batch's time "
+                        "loop is expected to last a minute or more, else 1; at most the batches; 1: one after "
+                        "another in this process)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the batches on the workers of an existing Dask scheduler (OUTDIR and the model and "
                         "aerodynamic files on a shared file system; docs/sweeps.md)")

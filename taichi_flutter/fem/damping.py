@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+DAMPING_MODELS = ("lowpass", "rayleigh")
+"""How the explicit solver applies the stiffness-proportional term (``docs/explicit-solver.md``): through a
+first-order low-pass filter (``lowpass``, the default) or as ``beta K v`` (``rayleigh``)."""
+DEFAULT_DAMPING_MODEL = "lowpass"
 
 
 def rayleigh_coefficients(omega_i: float, omega_j: float, xi_i: float, xi_j: float) -> tuple[float, float]:
@@ -78,3 +85,39 @@ def lowpass_coefficients(alpha, beta, frequencies, cutoff) -> tuple[np.ndarray, 
         A = np.stack([1.0 / (2.0 * w), 0.5 * w / (1.0 + (w / cutoff[c]) ** 2)], axis=1)
         alpha[c], beta[c] = np.linalg.solve(A, target)
     return alpha, beta
+
+
+@dataclass(frozen=True)
+class KernelDamping:
+    """The damping an explicit run applies, per case (C,): ``alpha`` (1/s) and ``beta`` (s) as the kernel
+    uses them (the low-pass model's corrected coefficients), the low-pass ``cutoff`` (rad/s; inf: ``beta K``
+    unfiltered) and the ``model`` (:data:`DAMPING_MODELS`)."""
+
+    model: str
+    alpha: np.ndarray
+    beta: np.ndarray
+    cutoff: np.ndarray
+
+
+def kernel_damping(alpha, beta, model: str = DEFAULT_DAMPING_MODEL, cutoff=None, frequencies=None) -> KernelDamping:
+    """The damping the explicit kernel applies for Rayleigh coefficients ``alpha``, ``beta`` (C,): unchanged
+    with cut-off inf (``rayleigh``, or no stiffness damping), else the low-pass model's: ``cutoff`` (rad/s,
+    default :func:`lowpass_cutoff`) and, when the two Rayleigh ``frequencies`` (rad/s) are known, the
+    coefficients of :func:`lowpass_coefficients` (the two modes keep their Rayleigh ratios exactly). The one
+    rule behind both the solver and its stability bound (so dt='auto' is the step the solver can take)."""
+    a = np.atleast_1d(np.asarray(alpha, dtype=float)).copy()
+    b = np.broadcast_to(np.asarray(beta, dtype=float), a.shape).copy()
+    if model not in DAMPING_MODELS:
+        raise ValueError(f"damping_model must be one of {DAMPING_MODELS}, got {model!r}")
+    if model == "rayleigh" or not np.any(b > 0):
+        return KernelDamping(model, a, b, np.full(a.shape, np.inf))
+    if cutoff is None:
+        cut = lowpass_cutoff(a, b, frequencies)
+    else:
+        cut = np.broadcast_to(np.asarray(cutoff, dtype=float), a.shape).copy()
+        if not np.all(cut > 0):
+            raise ValueError(f"damping_cutoff must be > 0 rad/s, got {cut.tolist()}")
+        cut[b == 0] = np.inf
+    if frequencies is not None:
+        a, b = lowpass_coefficients(a, b, frequencies, cut)
+    return KernelDamping(model, a, b, cut)

@@ -64,6 +64,7 @@ class Batch:
     f_dead: np.ndarray
     book: ModeBook
     damp_modes: list | None  # mode indices of the damping ratios
+    damping_frequencies: tuple | None  # (omega_1, omega_2) rad/s of damp_modes (the low-pass correction's)
     deck: np.ndarray | None
     perturbations: list      # (C,) ResolvedPerturbation or None
     alpha: np.ndarray        # (C,) 1/s
@@ -114,16 +115,20 @@ def n_steps_of(spec, dt: float) -> int:
     return n
 
 
-def stability_of(system, state, geometry: str, f_dead, alpha, beta, damping_model: str | None = None):
+def stability_of(system, state, geometry: str, f_dead, alpha, beta, damping_model: str | None = None,
+                 frequencies=None):
     """The explicit stability bound (:func:`taichi_flutter.time.explicit_stability.stability_bound`) of cases
     with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ...
-    ``damping_model``: the solver's (None: its default), which decides how much ``beta K`` shrinks the step."""
+    ``damping_model``: the solver's (None: its default) and ``frequencies``: the two Rayleigh frequencies
+    (rad/s) the solver is given, which decide how much ``beta K`` shrinks the step
+    (:func:`taichi_flutter.fem.damping.kernel_damping`, as the solver applies it)."""
+    from taichi_flutter.fem.damping import DEFAULT_DAMPING_MODEL, kernel_damping
     from taichi_flutter.time.explicit_stability import stability_bound
 
     K = stability_stiffness(system, state, geometry, f_dead)
-    model = {} if damping_model is None else {"damping_model": damping_model}
-    return stability_bound(system, np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float), K=K,
-                           M=system.mass_matrix(state), **model)
+    kd = kernel_damping(alpha, beta, damping_model or DEFAULT_DAMPING_MODEL, frequencies=frequencies)
+    return stability_bound(system, kd.alpha, kd.beta, K=K, M=system.mass_matrix(state), damping_model=kd.model,
+                           cutoff=kd.cutoff)
 
 
 def default_load_case(model) -> str | None:
@@ -170,13 +175,14 @@ def prepare(spec: RunSpec, modes=None) -> Batch:
 
     cases = spec.cases
     needs_modes = spec.damping_modes is not None or any(c.damping_ratio and c.rayleigh_alpha is None for c in cases)
-    damp_modes, ab = None, {}
+    damp_modes, ab, freqs = None, {}, None
     if needs_modes:
         names = spec.damping_modes or DEFAULT_DAMPING_MODES
         opt = w("damping_modes", ",".join(names)) if spec.damping_modes else f"{w('damping_modes')} " \
             f"{','.join(names)} (default)"
         damp_modes = [book.resolve(nm, opt) for nm in names]
         w1, w2 = (float(book.res.omega[j]) for j in damp_modes)
+        freqs = (w1, w2)
         for x in sorted({c.damping_ratio for c in cases if c.damping_ratio is not None and c.rayleigh_alpha is None}):
             try:
                 ab[x] = rayleigh_coefficients(w1, w2, x, x)
@@ -194,8 +200,9 @@ def prepare(spec: RunSpec, modes=None) -> Batch:
         if p is not None and p not in memo:
             memo[p] = _resolve(p, spec.where_perturbation(p, i), book, model, deck)
         resolved.append(None if p is None else memo[p])
-    return Batch(spec, model, system, load_case, initial, f_dead, book, damp_modes, deck, resolved, alpha, beta,
-                 rf, __version__)
+    return Batch(spec=spec, model=model, system=system, load_case=load_case, initial=initial, f_dead=f_dead,
+                 book=book, damp_modes=damp_modes, damping_frequencies=freqs, deck=deck, perturbations=resolved,
+                 alpha=alpha, beta=beta, rf=rf, version=__version__)
 
 
 def _load_rf(spec: RunSpec, model):

@@ -52,7 +52,7 @@ def time_step(batch: Batch):
 
     spec = batch.spec
     sb = stability_of(batch.system, batch.initial, spec.geometry, batch.f_dead, batch.alpha, batch.beta,
-                      spec.damping_model)
+                      spec.damping_model, batch.damping_frequencies)
     if spec.dt == "auto":
         return sb.dt_auto, sb
     if spec.dt > sb.dt_limit:
@@ -204,6 +204,7 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
     try:
         solver = ExplicitSolver(system, C, spec.geometry, load_case=batch.load_case, rayleigh=(alpha, beta),
+                                damping_frequencies=batch.damping_frequencies,
                                 plugins=plugins, recorders=recorders, initial=batch.initial, arch=spec.arch,
                                 bound=bound, omega_bound=omega_bound, **extra)
     except ValueError as exc:

@@ -18,7 +18,7 @@ from taichi_flutter.runs.recorders import DOFS, RecorderSpec
 from taichi_flutter.runs.spec import (ARCHS, DEFAULT_AIR_DENSITY, DEFAULT_DAMPING_MODES, DEFAULT_MODES, GEOMETRIES,
                                       IMPLICIT_INTEGRATORS, INTEGRATORS, IntegratorSpec, RunSpec, WindSpec,
                                       check_spec)
-from taichi_flutter.time.explicit_stability import DAMPING_MODELS
+from taichi_flutter.fem.damping import DAMPING_MODELS
 
 _UNITS = {"m": (1.0, "m"), "mm": (1e-3, "m"), "rad": (1.0, "rad"), "deg": (np.pi / 180.0, "rad")}
 _QTY = re.compile(r"^\s*([-+0-9.eE:]+?)\s*(mm|m|deg|rad)\s*$")

@@ -287,7 +287,7 @@ def check_spec(spec: RunSpec) -> RunSpec:
     if (spec.start_motions is None) != (spec.start_motions_sha256 is None):
         raise UserError(f"{w('start_motions', spec.start_motions)}: give start_motions with start_motions_sha256")
     if spec.damping_model is not None:
-        from taichi_flutter.time.explicit_stability import DAMPING_MODELS
+        from taichi_flutter.fem.damping import DAMPING_MODELS
 
         if spec.damping_model not in DAMPING_MODELS:
             raise UserError(f"{w('damping_model', spec.damping_model)}: unknown damping model (use "

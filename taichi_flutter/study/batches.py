@@ -44,15 +44,24 @@ class BatchesFailed(RuntimeError):
         super().__init__("; ".join(f"{k}: {v}" for k, v in self.failures.items()))
 
 
-def study_workers(workers: int | None, n_batches: int) -> int:
-    """Batches at a time: ``workers``, at most the batches (a worker without a batch would only take its share
-    of the cores). Default: half the cores this process may use (at least 1), since each concurrent batch
-    costs a subprocess start and a modal analysis, and on 2 cores two 1-thread batches side by side were no
-    faster than one after the other (docs/study.md)."""
+LONG_BATCH_S = 60.0
+"""s: a batch whose time loop is expected to last this long runs concurrently with the others by default."""
+
+
+def study_workers(workers: int | None, loop_seconds: list) -> int:
+    """Batches at a time for batches whose time loops are expected to last ``loop_seconds`` (s) each:
+    ``workers``, at most the batches (a worker without a batch would only take its share of the cores).
+    Default: the cores this process may use when every loop lasts at least :data:`LONG_BATCH_S`, else 1:
+    a concurrent batch costs a subprocess start, a modal analysis and a kernel-cache load (~10-15 s), which
+    only a long loop repays; a batch of at most 8 cases is one block and runs on one thread alone, so the
+    paper study's damped batches leave a core idle one after another (docs/study.md, Concurrency)."""
     from taichi_flutter.runs.dask_executor import machine_cores
 
-    default = max(1, machine_cores() // 2)
-    return max(1, min(int(workers) if workers is not None else default, n_batches))
+    n_batches = len(loop_seconds)
+    if workers is None:
+        long = n_batches > 0 and min(loop_seconds) >= LONG_BATCH_S
+        workers = machine_cores() if long else 1
+    return max(1, min(int(workers), n_batches))
 
 
 def run_batches(model, config, batches: list, *, workers: int | None = None, scheduler: str | None = None,
@@ -72,10 +81,12 @@ def run_batches(model, config, batches: list, *, workers: int | None = None, sch
         log(f"{b.name}: reused {b.path} (the same run spec)")
         _advance(bar, model, config, b, "reused")
         done[(b.geometry, b.damping)] = run
-    n = study_workers(workers, len(todo))
+    loops = {b.name: config.loop_seconds(model.n_nodes, float(b.plan.spec.dt), b.damping) for b in todo}
+    n = study_workers(workers, list(loops.values()))
     if todo and scheduler is None and n <= 1:
         done.update(_run_here(model, config, todo, bar, log))
-    elif todo:
+    elif todo:  # the longest first, so that the last batch to start is a short one
+        todo = sorted(todo, key=lambda b: -loops[b.name])
         done.update(_run_concurrently(model, config, todo, n if scheduler is None else None, scheduler, bar, log))
     return done
 

@@ -31,7 +31,7 @@ class StudyConfig:
         from the perturbation; "perturbation": every speed from the perturbation (the paper's way: the
         growth near U_c takes thousands of seconds)
     start_factor : scale of the LCO start (1: at the frequency-domain LCO)
-    damped_speeds : wind speeds of the damped batches (default: ``speeds``); their step is ~5x smaller
+    damped_speeds : wind speeds of the damped batches (default: ``speeds``)
     amplitudes_deg : amplitude grid of the frequency-domain nonlinear scan (deg)
     deck_rate, mid_rate : least sampling rates (Hz) of the deck-wide and of the mid-span recorder (raised to
         12 and 50 samples per cycle of the branch's structural frequency)
@@ -112,8 +112,11 @@ class StudyConfig:
 
     def batch_seconds(self, n_nodes: int, dt: float, damping: float) -> float:
         """Expected wall time of one batch (s): compile + steps."""
-        steps = self.duration / dt
-        return steps * len(self.speeds_at(damping)) * n_nodes / ESTIMATED_NODE_CASE_STEPS_PER_S + ESTIMATED_COMPILE_S
+        return self.loop_seconds(n_nodes, dt, damping) + ESTIMATED_COMPILE_S
+
+    def loop_seconds(self, n_nodes: int, dt: float, damping: float) -> float:
+        """Expected wall time of one batch's time loop (s) at step ``dt``."""
+        return self.duration / dt * len(self.speeds_at(damping)) * n_nodes / ESTIMATED_NODE_CASE_STEPS_PER_S
 
     def to_json(self) -> dict:
         return {"model": str(self.model_path), "aero": str(self.aero_path), "speeds": self.speeds.tolist(),

@@ -1,7 +1,6 @@
 """The settings of the paper's post-flutter study (Table 7, cases 1-6) on a bridge model.
 
-Speeds 24:44:2 m/s undamped and 30:44:2 m/s at xi = 0.3 % (the damped batches run at a ~5x smaller
-explicit step), 300 s per case, each speed started in the frequency-domain LCO's flutter-branch motion.
+Speeds 24:44:2 m/s undamped and 30:44:2 m/s at xi = 0.3 %, 300 s per case, each speed started in the frequency-domain LCO's flutter-branch motion.
 ``quick``: 24, 34 and 44 m/s, 120 s, xi = 0 only, a smoke run. 120 s and not the 60 s of the study
 command's ``--quick``: at f0 ~ 0.18 Hz a 60 s record holds 11 cycles, and the stable-stage window (its
 last 3) lies inside the 5 cycles the harmonic filters trim at each end.

@@ -78,15 +78,16 @@ def _duration(seconds: float) -> str:
 def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, workers: int | None = None,
               scheduler: str | None = None) -> dict:
     """Run the study and write ``outdir``; returns the JSON summary. ``workers`` time-domain batches at a time
-    (default: the cores, at most the batches; 1: one after another in this process) or the workers of the
-    Dask ``scheduler`` (:mod:`taichi_flutter.study.batches`)."""
+    (default: :func:`taichi_flutter.study.batches.study_workers`; 1: one after another in this process) or the
+    workers of the Dask ``scheduler`` (:mod:`taichi_flutter.study.batches`)."""
     from taichi_flutter import backend
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.runs.spec import dump_spec
     from taichi_flutter.study import figures as fg
     from taichi_flutter.study.postprocess import aerodynamic_work, analyse_run
     from taichi_flutter.study.batches import StudyBatch, run_batches
-    from taichi_flutter.study.time_cases import auto_dt, batch_path, lco_at, merge_runs, plan_batch, study_load_case
+    from taichi_flutter.study.time_cases import (auto_dt, batch_path, lco_at, merge_runs, plan_batch,
+                                                 rayleigh_frequencies, study_load_case)
 
     log = log or (lambda s: print(s, file=sys.stderr))
     t_start = time.perf_counter()
@@ -105,8 +106,10 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, w
     bar.close()
     dts = {}
     for xi in config.dampings:
-        r = fd[xi]["problem"].rayleigh
-        dts[xi] = auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc)
+        prob = fd[xi]["problem"]
+        r = prob.rayleigh
+        dts[xi] = auto_dt(model, "large-deformation", np.array([r["alpha"]]), np.array([r["beta"]]), lc,
+                          rayleigh_frequencies(prob, xi))
     dt0, dt1 = dts[min(dts)], dts[max(dts)]
     est_td = config.estimated_seconds(model.n_nodes, dt0, dt1)
     n_compiles = len(config.geometries) * len(config.dampings)  # (counted cold in est_td)

@@ -74,9 +74,16 @@ def study_load_case(model) -> str | None:
     return "dead" if "dead" in model.load_cases else None
 
 
-def auto_dt(model, geometry, alpha, beta, load_case) -> float:
+def rayleigh_frequencies(prob, damping: float) -> tuple | None:
+    """The two circular frequencies (rad/s) of the frequency-domain problem's Rayleigh modes (Eqs. 14-15),
+    which the explicit solver's low-pass damping keeps exact; None for an undamped batch."""
+    return tuple(float(prob.modes.omega[i]) for i in prob.rayleigh["modes"]) if damping > 0 else None
+
+
+def auto_dt(model, geometry, alpha, beta, load_case, frequencies=None) -> float:
     """The explicit solver's dt='auto' of the run layer's stability rule
-    (:func:`taichi_flutter.runs.batch.stability_of`) before a batch is built (the recorder rates depend on it)."""
+    (:func:`taichi_flutter.runs.batch.stability_of`) before a batch is built (the recorder rates depend on it).
+    ``frequencies``: the two Rayleigh frequencies (rad/s) of a damped batch, as the batch gives the solver."""
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.runs.batch import stability_of
@@ -84,14 +91,16 @@ def auto_dt(model, geometry, alpha, beta, load_case) -> float:
     system = StructuralSystem(model)
     st = StructuralState.initial(model)
     system.dofs.place_slaves(st)
-    return stability_of(system, st, geometry, system.external_force(load_case), alpha, beta).dt_auto
+    return stability_of(system, st, geometry, system.external_force(load_case), alpha, beta,
+                        frequencies=frequencies).dt_auto
 
 
 def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, damping: float, outdir) -> BatchPlan:
     """The run spec of every speed of ``config`` at one structural ``damping`` in ``geometry``.
 
-    One batch per damping ratio: the Rayleigh beta term shrinks the explicit step ~5x (paper_1650m: 0.98 ->
-    0.19 ms), so the undamped cases run with their own, larger step. Both batches sample on the same
+    One batch per damping ratio: the damped step is set by the low-pass stiffness damping's limit
+    (paper_1650m: 0.98 ms undamped, 0.95 ms at 0.3 %; 0.19 ms with ``damping_model = "rayleigh"``), so
+    the undamped cases run with their own step. Both batches sample on the same
     grid (dt = the sampling interval / a whole number of steps, just below dt='auto'). The Rayleigh
     coefficients and the perturbation's mode are the frequency-domain problem's (both domains damp and
     start alike). The LCO starts' flutter-branch motions go to ``OUTDIR/starts_<geometry>_xi<damping>.npz``
@@ -108,7 +117,7 @@ def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, dampi
     r = prob.rayleigh
     alpha, beta = np.full(len(speeds), r["alpha"]), np.full(len(speeds), r["beta"])
     load_case = study_load_case(model)
-    dt_auto = auto_dt(model, geometry, alpha, beta, load_case)
+    dt_auto = auto_dt(model, geometry, alpha, beta, load_case, rayleigh_frequencies(prob, damping))
     f_branch = float(prob.modes.omega[j]) / (2 * np.pi)
     # at least 50 samples per flutter cycle at mid-span, 12 on the deck (harmonics to 5 f0 below Nyquist)
     d_mid = 1.0 / max(config.mid_rate, 50.0 * f_branch)

@@ -47,6 +47,7 @@ import scipy.sparse as sp
 from .. import backend
 from ..conventions import DOF_INDEX, DOF_NAMES
 from ..fem import rotations
+from ..fem.damping import DEFAULT_DAMPING_MODEL, kernel_damping
 from ..fem.state import StructuralState
 from ..fem.system import StructuralSystem, check_geometry
 from .explicit_plugins import cases_from_lanes, lanes_from_cases
@@ -245,7 +246,7 @@ class ExplicitSolver:
                  rayleigh=None, damping=None, plugins=(), recorders=(), initial: StructuralState | None = None,
                  equilibrate="auto", bound: float | None = None, omega_bound: float = 1e4, lanes: int | None = None,
                  assembly: str = "gather", arch: str = "cpu", rotary_floor: bool = True, chunk: int = DEFAULT_CHUNK,
-                 verbose: bool = False, damping_model: str = "lowpass", damping_cutoff=None,
+                 verbose: bool = False, damping_model: str = DEFAULT_DAMPING_MODEL, damping_cutoff=None,
                  damping_frequencies=None, layout: str = "auto", threads: int | None = None):
         backend.init(arch)
         self.system = model if isinstance(model, StructuralSystem) else StructuralSystem(model, rotary_floor)
@@ -266,7 +267,8 @@ class ExplicitSolver:
         if damping is not None and damping_frequencies is None:
             damping_frequencies = (damping[1], damping[2])
         self.damping_model = damping_model
-        self.alpha, self.beta, self.cutoff = self._damping_model(damping_model, damping_cutoff, damping_frequencies)
+        kd = kernel_damping(*self.rayleigh, damping_model, damping_cutoff, damping_frequencies)
+        self.alpha, self.beta, self.cutoff = kd.alpha, kd.beta, kd.cutoff
         self.plugins = list(plugins)
         self.recorders = list(recorders)
         self.initial = (initial or StructuralState.initial(self.model)).copy()
@@ -320,31 +322,6 @@ class ExplicitSolver:
         if np.any(a < 0) or np.any(b < 0):
             raise ValueError("Rayleigh coefficients must be non-negative")
         return a, b
-
-    def _damping_model(self, model, cutoff, frequencies):
-        """(alpha, beta, cutoff) of the kernel: the Rayleigh coefficients as given (``rayleigh``, cut-off
-        inf), or the low-pass model's (``lowpass``: cut-off per case, coefficients corrected so that the two
-        Rayleigh modes keep their ratios exactly when their frequencies are known)."""
-        from ..fem.damping import lowpass_coefficients, lowpass_cutoff
-
-        from .explicit_stability import DAMPING_MODELS
-
-        a, b = self.rayleigh
-        if model not in DAMPING_MODELS:
-            raise ValueError(f"damping_model must be one of {DAMPING_MODELS}, got {model!r}")
-        if model == "rayleigh" or not np.any(b > 0):
-            return a.copy(), b.copy(), np.full(self.n_cases, np.inf)
-        if cutoff is None:
-            cut = lowpass_cutoff(a, b, frequencies)
-        else:
-            cut = np.broadcast_to(np.asarray(cutoff, dtype=float), (self.n_cases,)).copy()
-            if not np.all(cut > 0):
-                raise ValueError(f"damping_cutoff must be > 0 rad/s, got {cut.tolist()}")
-            cut[b == 0] = np.inf
-        if frequencies is None:
-            return a.copy(), b.copy(), cut
-        a2, b2 = lowpass_coefficients(a, b, frequencies, cut)
-        return a2, b2, cut
 
     def _layout(self, layout, arch, assembly):
         from .explicit_kernels import LAYOUTS

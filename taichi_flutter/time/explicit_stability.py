@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_flutter.fem.damping import DAMPING_MODELS, DEFAULT_DAMPING_MODEL
 from taichi_flutter.fem.mass import beam_rotary_inertia
 
 SAFETY = 0.8
@@ -173,9 +174,6 @@ def gershgorin_frequency_bound(system, K, M) -> tuple[float, str]:
     return float(np.sqrt(row[i])), f"Gershgorin row of {dm.describe(i)}"
 
 
-DAMPING_MODELS = ("lowpass", "rayleigh")
-
-
 def lowpass_step_matrix(omega, dt: float, alpha, beta, cutoff) -> np.ndarray:
     """(..., 3, 3) one step of the solver's modal recursion with low-pass stiffness damping, acting on
     ``(x(n), v(n-1/2), g(n-1))`` (broadcast over ``omega``, ``alpha``, ``beta``, ``cutoff``):
@@ -214,12 +212,13 @@ def lowpass_limit(omega_max: float, alpha, beta, cutoff, n_grid: int = 96, rel_t
     return out
 
 
-def stability_bound(system, alpha, beta, truss_axial_force=None, K=None, M=None, damping_model: str = "lowpass",
-                    cutoff=None) -> StabilityBound:
+def stability_bound(system, alpha, beta, truss_axial_force=None, K=None, M=None,
+                    damping_model: str = DEFAULT_DAMPING_MODEL, cutoff=None) -> StabilityBound:
     """Bound of omega_max and the damped limits for per-case damping coefficients (C,): Gershgorin on
     the reduced tangent ``K`` and mass ``M`` when given, else the element bound. ``damping_model``:
     ``lowpass`` (default, as the solver; ``cutoff`` (C,) rad/s, default
-    :func:`taichi_flutter.fem.damping.lowpass_cutoff`) or ``rayleigh`` (``beta K`` unfiltered)."""
+    :func:`taichi_flutter.fem.damping.lowpass_cutoff`) or ``rayleigh`` (``beta K`` unfiltered). ``alpha``,
+    ``beta`` and ``cutoff`` are the kernel's (:func:`taichi_flutter.fem.damping.kernel_damping`)."""
     from taichi_flutter.fem.damping import lowpass_cutoff, lowpass_damping_ratio
 
     if damping_model not in DAMPING_MODELS:

@@ -62,3 +62,18 @@ def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     assert main(study(b, "--reuse")) == 0
     assert "reused" in capsys.readouterr().err
+
+
+def test_long_batches_run_side_by_side_by_default(monkeypatch):
+    """The default of ``study --workers`` (study.batches.study_workers): one batch at a time unless every
+    time loop is expected to last LONG_BATCH_S or more, then as many as the cores, never more than the
+    batches; an explicit --workers is kept (capped at the batches)."""
+    import taichi_flutter.runs.dask_executor as de
+    from taichi_flutter.study.batches import LONG_BATCH_S, study_workers
+
+    monkeypatch.setattr(de, "machine_cores", lambda: 4)
+    assert study_workers(None, [LONG_BATCH_S, 3 * LONG_BATCH_S]) == 2
+    assert study_workers(None, [LONG_BATCH_S] * 6) == 4
+    assert study_workers(None, [LONG_BATCH_S * 0.99, 3 * LONG_BATCH_S]) == 1
+    assert study_workers(None, []) == 1
+    assert study_workers(3, [1.0, 1.0]) == 2 and study_workers(1, [1e4] * 4) == 1
