@@ -107,6 +107,10 @@ def init(arch: str = "cpu", cpu_max_num_threads: int | None = None):
         kwargs["offline_cache_file_path"] = path  # (from the environment Taichi reads it itself)
     if cpu_max_num_threads is not None:
         kwargs["cpu_max_num_threads"] = cpu_max_num_threads
+    if arch == "cuda":
+        # IEEE float64 on the device (no approximate division/sqrt/transcendentals), so that a case agrees
+        # with the CPU path to round-off (docs/taichi-performance.md, GPU)
+        kwargs["fast_math"] = False
     _short_position_info()
     ti_arch = {"cpu": ti.cpu, "cuda": ti.cuda}.get(arch)
     if ti_arch is None:
