@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from taichi_flutter.commands._common import write_json
 from taichi_flutter.errors import UserError
+from taichi_flutter.fem.geometry import GEOMETRIES
 
 
 def register(sub):
@@ -11,7 +12,7 @@ def register(sub):
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--modes", type=int, default=10, help="number of modes")
     p.add_argument("--geometry", default="stress-stiffening",
-                   choices=("linear", "stress-stiffening", "large-deformation"),
+                   choices=GEOMETRIES,
                    help="stiffness used: tangent at the state (default) or linear (material only)")
     p.add_argument("--json", default=None, metavar="PATH", help="write results as JSON (docs/cli.md)")
     p.add_argument("--shapes", action="store_true", help="include mode shapes in the JSON")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from taichi_flutter.commands._common import write_json
+from taichi_flutter.fem.geometry import GEOMETRIES
 
 
 def register(sub):
@@ -10,7 +11,7 @@ def register(sub):
     p.add_argument("model", help="model file (TOML)")
     p.add_argument("--load-case", default=None, help="load case name (default: the only one, or 'dead')")
     p.add_argument("--geometry", default="large-deformation",
-                   choices=("linear", "stress-stiffening", "large-deformation"))
+                   choices=GEOMETRIES)
     p.add_argument("--steps", type=int, default=10, help="load steps (large deformation)")
     p.add_argument("--json", default=None, metavar="PATH", help="write results as JSON (docs/cli.md)")
     p.set_defaults(func=run)

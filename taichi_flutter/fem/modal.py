@@ -16,7 +16,8 @@ import scipy.sparse.linalg as spla
 
 from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.static import SingularStiffnessError, describe_mechanism, factorize
-from taichi_flutter.fem.system import StructuralSystem, check_geometry
+from taichi_flutter.fem.geometry import Geometry
+from taichi_flutter.fem.system import StructuralSystem
 
 EFFECTIVE_MASS_DIRECTIONS = ("ux", "uy", "uz", "rx", "ry", "rz")
 
@@ -54,7 +55,7 @@ def modal_analysis(
     system: StructuralSystem,
     n_modes: int,
     state: StructuralState | None = None,
-    geometry: str = "stress-stiffening",
+    geometry: Geometry | str = Geometry.STRESS_STIFFENING,
     f_ext: np.ndarray | None = None,
     shift: float | None = None,
 ) -> ModalResult:
@@ -66,11 +67,11 @@ def modal_analysis(
             defaults to none.
     shift : eigenvalue shift (rad/s)^2 for shift-invert; default slightly below zero.
     """
-    check_geometry(geometry)
+    geometry = Geometry.of(geometry)
     if n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
     state = state or StructuralState.initial(system.model)
-    K = system.tangent(state, geometry, f_ext=f_ext)
+    K = system.initial_tangent(state, geometry, f_ext=f_ext)
     K = (0.5 * (K + K.T)).tocsc()
     M = system.mass_matrix(state).tocsc()
     n_free = K.shape[0]

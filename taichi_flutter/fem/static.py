@@ -20,7 +20,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from taichi_flutter.fem.state import StructuralState
-from taichi_flutter.fem.system import StructuralSystem, check_geometry
+from taichi_flutter.fem.geometry import Geometry
+from taichi_flutter.fem.system import StructuralSystem
 
 
 class SingularStiffnessError(RuntimeError):
@@ -111,14 +112,14 @@ def solve_static(
              is taken there
     report : callable(StepReport) or None, called after each load step
     """
-    check_geometry(geometry)
+    geometry = Geometry.of(geometry)
     model = system.model
     state = (state0 or StructuralState.initial(model)).copy()
     system.dofs.place_slaves(state)
     F = system.external_force(load_case) if f_ext is None else np.asarray(f_ext, dtype=float)
     steps: list[StepReport] = []
 
-    if geometry in ("linear", "stress-stiffening"):
+    if geometry.constant_stiffness:
         return _solve_constant_stiffness(system, state, F, geometry, report)
 
     f_ref_scale = max(np.linalg.norm(system.reduce_vector(F, state)), 1e-30)
@@ -219,7 +220,7 @@ def _solve_constant_stiffness(system, state, F, geometry, report):
     from taichi_flutter.fem import rotations
 
     model = system.model
-    if geometry == "linear":
+    if not geometry.prestressed:
         base = StructuralState.reference(model.n_nodes)
         K_full = system.linear_stiffness_full()
         K = system.reduce_matrix(K_full, base)

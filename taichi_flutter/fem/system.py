@@ -1,15 +1,5 @@
 """The assembled structural system of one model: internal force, tangent, mass and loads in the
-independent (reduced) DOFs, for the three geometry modes.
-
-Geometry modes
---------------
-``large-deformation``  full corotational internal force and consistent tangent at the current state
-                       (ANSYS "NLGEOM,ON").
-``stress-stiffening``  the tangent (material + geometric) at a reference state, held constant:
-                       ``f_int = f_int(ref) + K_t(ref) dq`` (ANSYS "STIFF,ON"). The reference state is the
-                       state passed to :meth:`StructuralSystem.linearise` (the dead-load equilibrium).
-``linear``             the material stiffness at the model's reference geometry, no prestress, no
-                       geometric stiffness: ``f_int = K_e q``.
+independent (reduced) DOFs, for the three geometry modes (:mod:`taichi_flutter.fem.geometry`).
 """
 
 from __future__ import annotations
@@ -23,17 +13,9 @@ from taichi_flutter.conventions import GRAVITY
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.assembly import Assembler
 from taichi_flutter.fem.constraints import DofMap
+from taichi_flutter.fem.geometry import Geometry
 from taichi_flutter.fem.mass import LumpedMass, lumped_mass
 from taichi_flutter.fem.state import StructuralState
-
-GEOMETRIES = ("linear", "stress-stiffening", "large-deformation")
-
-
-def check_geometry(geometry: str) -> str:
-    if geometry not in GEOMETRIES:
-        raise ValueError(f"unknown geometry {geometry!r}; use one of {', '.join(GEOMETRIES)}")
-    return geometry
-
 
 @dataclass
 class Evaluation:
@@ -142,12 +124,14 @@ class StructuralSystem:
         """Reduced lumped mass matrix about ``state`` (slave masses carried by their masters)."""
         return self.reduce_matrix(self.mass.matrix(), state)
 
-    def tangent(self, state: StructuralState, geometry: str, reference: StructuralState | None = None,
-                f_ext: np.ndarray | None = None) -> sp.csr_matrix:
-        """Reduced stiffness for a geometry mode: ``large-deformation`` and ``stress-stiffening`` use
-        the consistent tangent at ``state`` (the caller holds it constant for stress stiffening),
-        ``linear`` the material stiffness at the reference geometry."""
-        check_geometry(geometry)
-        if geometry == "linear":
-            return self.reduce_matrix(self.linear_stiffness_full(), StructuralState.reference(self.model.n_nodes))
+    def initial_tangent(self, state: StructuralState, geometry: Geometry | str,
+                        f_ext: np.ndarray | None = None) -> sp.csr_matrix:
+        """The reduced stiffness a solver of ``geometry`` starts from at ``state`` (the one rule, used by the
+        solvers, the stability bound, modal and frequency-domain analyses): the consistent tangent at
+        ``state`` (material + geometric, ``f_ext`` the external load in equilibrium with it, entering the
+        rigid-link term) where the geometry is prestressed; for ``linear`` the material stiffness at the
+        reference geometry, reduced with the constraint map about ``state`` (as the mass and the
+        initial forces are)."""
+        if not Geometry.of(geometry).prestressed:
+            return self.reduce_matrix(self.linear_stiffness_full(), state)
         return self.evaluate(state, tangent=True, geometric=True, f_ext=f_ext).K

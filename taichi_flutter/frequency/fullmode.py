@@ -163,7 +163,7 @@ def build_problem(model, B: float, *, rho: float = cv.AIR_DENSITY, n_modes: int 
     f_ext = None
     if load_case is not None and load_case in model.load_cases:
         f_ext = system.external_force(load_case)
-    K = system.tangent(state, geometry, f_ext=f_ext)
+    K = system.initial_tangent(state, geometry, f_ext=f_ext)
     K = (0.5 * (K + K.T)).tocsr()
     M = system.mass_matrix(state).tocsr()
     n_modes = min(n_modes, K.shape[0] - 2)

@@ -1,8 +1,8 @@
 """A :class:`~taichi_flutter.runs.spec.RunSpec` resolved against its model (:func:`prepare`): the structural
 system, the initial state, the modes behind the perturbations and damping ratios, each case's Rayleigh
 coefficients and perturbation, the RF model. Both drivers start from a :class:`Batch`; nothing here
-compiles a kernel. The one rule each for the stiffness of the stability bound (:func:`stability_stiffness`)
-and the state bounds (:func:`state_bounds`) lives here too."""
+compiles a kernel. The stability bound of a batch (:func:`stability_of`) and the one rule for the state
+bounds (:func:`state_bounds`) live here too."""
 
 from __future__ import annotations
 
@@ -98,14 +98,6 @@ def state_bounds(model) -> tuple[float, float]:
     return 10.0 * max(extent, 1.0), OMEGA_BOUND
 
 
-def stability_stiffness(system, state, geometry: str, f_dead):
-    """The stiffness of the explicit stability bound: the material stiffness for ``linear``, the tangent at
-    the initial state (with the dead load's geometric stiffness) otherwise."""
-    if geometry == "linear":
-        return system.tangent(state, "linear")
-    return system.tangent(state, geometry, f_ext=f_dead)
-
-
 def n_steps_of(spec, dt: float) -> int:
     """Steps of the batch at time step ``dt``: round(duration / dt), at least one (UserError)."""
     n = int(round(spec.duration / dt))
@@ -117,10 +109,11 @@ def n_steps_of(spec, dt: float) -> int:
 def stability_of(system, state, geometry: str, f_dead, alpha, beta, damping_model: str | None = None):
     """The explicit stability bound (:func:`taichi_flutter.time.explicit_stability.stability_bound`) of cases
     with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ...
-    ``damping_model``: the solver's (None: its default), which decides how much ``beta K`` shrinks the step."""
+    ``damping_model``: the solver's (None: its default), which decides how much ``beta K`` shrinks the step.
+    The stiffness is the geometry's initial tangent (:meth:`StructuralSystem.initial_tangent`)."""
     from taichi_flutter.time.explicit_stability import stability_bound
 
-    K = stability_stiffness(system, state, geometry, f_dead)
+    K = system.initial_tangent(state, geometry, f_ext=f_dead)
     model = {} if damping_model is None else {"damping_model": damping_model}
     return stability_bound(system, np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float), K=K,
                            M=system.mass_matrix(state), **model)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 
 from taichi_flutter.errors import UserError
+from taichi_flutter.fem.geometry import Geometry
 
 MAX_MODES = 160
 """Most modes computed to find a mode label (the search doubles from the spec's ``modes``)."""
@@ -17,7 +18,7 @@ class ModeBook:
 
     def __init__(self, system, state, geometry, f_ext, n_first):
         self.system, self.state, self.f_ext = system, state, f_ext
-        self.geometry = "linear" if geometry == "linear" else "stress-stiffening"
+        self.geometry = Geometry.of(geometry).modal
         self.n_first = max(1, int(n_first))
         self.n_max = max(1, min(MAX_MODES, system.dofs.n_free - 2))
         self.res, self.labels = None, []
@@ -26,7 +27,7 @@ class ModeBook:
     def fixed(cls, system, state, modes) -> "ModeBook":
         """A book of modes computed elsewhere (a :class:`~taichi_flutter.fem.modal.ModalResult`; the study: the
         frequency-domain problem's, so both domains perturb along the same shapes): never recomputed."""
-        book = cls(system, state, "stress-stiffening", None, len(modes.omega))
+        book = cls(system, state, Geometry.STRESS_STIFFENING, None, len(modes.omega))
         book.res, book.n_max = modes, len(modes.omega)
         try:
             from taichi_flutter.analysis.mode_labels import label_modes

@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter.errors import UserError
+from taichi_flutter.fem.geometry import GEOMETRIES
 from taichi_flutter.runs.cases import CaseTable, Perturbation
 from taichi_flutter.runs.modes import MAX_MODES
 from taichi_flutter.runs.recorders import DOFS, RecorderSpec
-from taichi_flutter.runs.spec import (ARCHS, DEFAULT_AIR_DENSITY, DEFAULT_DAMPING_MODES, DEFAULT_MODES, GEOMETRIES,
+from taichi_flutter.runs.spec import (ARCHS, DEFAULT_AIR_DENSITY, DEFAULT_DAMPING_MODES, DEFAULT_MODES,
                                       IMPLICIT_INTEGRATORS, INTEGRATORS, IntegratorSpec, RunSpec, WindSpec,
                                       check_spec)
 from taichi_flutter.time.explicit_stability import DAMPING_MODELS

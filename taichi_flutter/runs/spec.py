@@ -17,6 +17,7 @@ from functools import cached_property
 from pathlib import Path
 
 from taichi_flutter.errors import UserError
+from taichi_flutter.fem.geometry import GEOMETRIES
 from taichi_flutter.runs.cases import Case, CaseTable, Perturbation
 from taichi_flutter.runs.recorders import RecorderSpec
 
@@ -26,7 +27,6 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 SPEC_VERSION = 1
-GEOMETRIES = ("linear", "stress-stiffening", "large-deformation")
 IMPLICIT_INTEGRATORS = ("newmark", "hht", "generalized-alpha")
 INTEGRATORS = ("explicit",) + IMPLICIT_INTEGRATORS
 ARCHS = ("cpu", "cuda")

@@ -123,7 +123,8 @@ def _geometry_spec(opts: SweepOptions, geometry: str, integrator: str):
 
 
 def _check_options(opts: SweepOptions):
-    from taichi_flutter.runs.spec import GEOMETRIES, INTEGRATORS
+    from taichi_flutter.fem.geometry import GEOMETRIES
+    from taichi_flutter.runs.spec import INTEGRATORS
 
     for g in opts.geometries:
         if g not in GEOMETRIES:

@@ -6,7 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-GEOMETRIES = ("stress-stiffening", "large-deformation")
+from taichi_flutter.fem.geometry import Geometry
+
+#: the paper's time-domain geometry modes (Table 7 cases 3-6)
+PAPER_GEOMETRIES = (Geometry.STRESS_STIFFENING.value, Geometry.LARGE_DEFORMATION.value)
 #: measured explicit-solver rate on this project's 2-core machine (node-case-steps/s: paper_1650m,
 #: 30,000 case-steps/s at 16 cases x 1,369 nodes, with 112 lag states per deck node); for the estimate
 ESTIMATED_NODE_CASE_STEPS_PER_S = 3.0e7
@@ -45,7 +48,7 @@ class StudyConfig:
     aero_path: str
     speeds: np.ndarray
     dampings: tuple = (0.0, 0.003)
-    geometries: tuple = GEOMETRIES
+    geometries: tuple = PAPER_GEOMETRIES
     rayleigh_modes: tuple = ("V-S-1", "T-S-1")
     branch: str = "T-S-1"
     duration: float = 600.0
@@ -69,8 +72,7 @@ class StudyConfig:
         if self.speeds.size == 0 or np.any(self.speeds <= 0) or np.any(np.diff(self.speeds) <= 0):
             raise ValueError(f"speeds must be positive and ascending, got {self.speeds.tolist()}")
         for g in self.geometries:
-            if g not in GEOMETRIES + ("linear",):
-                raise ValueError(f"unknown geometry {g!r}; use {', '.join(GEOMETRIES + ('linear',))}")
+            Geometry.of(g)
         if any(not (0.0 <= d < 0.2) for d in self.dampings):
             raise ValueError(f"damping ratios must be in [0, 0.2), got {list(self.dampings)}")
         if not self.duration > 0:

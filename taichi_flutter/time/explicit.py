@@ -48,7 +48,8 @@ from .. import backend
 from ..conventions import DOF_INDEX, DOF_NAMES
 from ..fem import rotations
 from ..fem.state import StructuralState
-from ..fem.system import StructuralSystem, check_geometry
+from ..fem.geometry import Geometry
+from ..fem.system import StructuralSystem
 from .explicit_plugins import cases_from_lanes, lanes_from_cases
 from .explicit_stability import SAFETY, StabilityBound, stability_bound
 
@@ -250,7 +251,7 @@ class ExplicitSolver:
         backend.init(arch)
         self.system = model if isinstance(model, StructuralSystem) else StructuralSystem(model, rotary_floor)
         self.model = self.system.model
-        self.geometry = check_geometry(geometry)
+        self.geometry = Geometry.of(geometry)
         self.n_cases = int(n_cases)
         if self.n_cases < 1:
             raise ValueError("n_cases must be >= 1")
@@ -440,7 +441,7 @@ class ExplicitSolver:
         plan = dict(N=N, kind=kind, minv=minv, sl_ptr=sl_ptr, sl_idx=sl_idx, r0=r0, jb=Jb, mc=mc,
                     u0=st0.u.copy(), th0=rotations.np_log_so3(st0.R), R0=st0.R.copy(), spring=model.springs.copy(),
                     free=free)
-        if self.geometry == "large-deformation":
+        if not self.geometry.constant_stiffness:
             plan["fdead"] = self.f_dead.reshape(N, 6).copy()
             bn = model.beams.nodes.astype(np.int64)
             tn = model.trusses.nodes.astype(np.int64)
@@ -465,10 +466,7 @@ class ExplicitSolver:
                 plan[key] = ends[o]
         else:
             T0 = dm.transformation(st0)
-            if self.geometry == "linear":
-                K = system.tangent(st0, "linear")
-            else:
-                K = system.tangent(st0, "stress-stiffening", f_ext=self.f_dead)
+            K = system.initial_tangent(st0, self.geometry, f_ext=self.f_dead)
             ev = system.evaluate(st0, tangent=False)
             P = sp.csr_matrix((np.ones(dm.n_free), (dm._free_full, np.arange(dm.n_free))), shape=(6 * N, dm.n_free))
             Kn = sp.bsr_matrix((P @ K @ P.T).tocsr(), blocksize=(6, 6))
@@ -493,7 +491,7 @@ class ExplicitSolver:
             if "K_red" in self.plan:
                 K = self.plan["K_red"]
             else:
-                K = self.system.tangent(self.initial, "large-deformation", f_ext=self.f_dead)
+                K = self.system.initial_tangent(self.initial, self.geometry, f_ext=self.f_dead)
             M = self.system.mass_matrix(self.initial)
             self._stability = stability_bound(self.system, self.alpha, self.beta, K=K, M=M,
                                               damping_model=self.damping_model, cutoff=self.cutoff)
@@ -528,8 +526,8 @@ class ExplicitSolver:
         solver's geometry: the stress-stiffened tangent except for ``linear``)."""
         from ..fem.modal import modal_analysis
 
-        geom = "linear" if self.geometry == "linear" else "stress-stiffening"
-        return modal_analysis(self.system, n_modes, state=self.initial, geometry=geom, f_ext=self.f_dead)
+        return modal_analysis(self.system, n_modes, state=self.initial, geometry=self.geometry.modal,
+                              f_ext=self.f_dead)
 
     def initial_state(self, mode: int | None = None, amplitude=0.0, kind: str = "displacement",
                       mode_dof: str | tuple | None = None, velocity=None, modes=None) -> ExplicitState:
@@ -585,7 +583,7 @@ class ExplicitSolver:
         master = dm.master_of
         slaves = master >= 0
         B, W = self.n_blocks, self.lanes
-        if self.geometry == "large-deformation":
+        if not self.geometry.constant_stiffness:
             u = state.u.copy()
             R = state.R.copy()
             for c in range(C):
@@ -620,7 +618,7 @@ class ExplicitSolver:
         self._started = bool(state.started)
         self._step = int(state.step)
         self._t = float(state.t)
-        if self.geometry == "large-deformation" and prog.with_beta:
+        if not self.geometry.constant_stiffness and prog.with_beta:
             prog.residual()  # fprev = f_int(state): no stiffness damping force in the first step
         if prog.lowpass:
             prog.fdamp.fill(0.0)  # a fresh state has no damping memory (checkpoint/restore keeps it)
@@ -629,7 +627,7 @@ class ExplicitSolver:
         """Download the state of all cases."""
         p, prog, C = self.plan, self.program, self.n_cases
         N = self.model.n_nodes
-        if self.geometry == "large-deformation":
+        if not self.geometry.constant_stiffness:
             u = cases_from_lanes(prog.u.to_numpy(), C)
             R = cases_from_lanes(prog.R.to_numpy(), C).reshape(C, N, 3, 3)
             v = cases_from_lanes(prog.v.to_numpy(), C)
@@ -675,7 +673,7 @@ class ExplicitSolver:
 
     def _equilibrate(self, mode):
         prog, p = self.program, self.plan
-        if self.geometry == "large-deformation":
+        if not self.geometry.constant_stiffness:
             prog.residual()
             r = cases_from_lanes(prog.fres.to_numpy(), 1)[0]
         else:
@@ -683,7 +681,7 @@ class ExplicitSolver:
         r = r * p["free"]
         r[p["kind"] == 2] = 0.0
         scale = max(float(np.abs(self.f_dead).max()), 1e-300)
-        if self.geometry == "large-deformation":
+        if not self.geometry.constant_stiffness:
             fi = self.system.evaluate(self.initial, tangent=False).f_int
             scale = max(scale, float(np.abs(fi).max()))
         rel = float(np.abs(r).max()) / scale

@@ -43,6 +43,7 @@ from ..fem.beam import (
     g_mv,
     lane_generic,
 )
+from ..fem.geometry import Geometry
 from ..fem.truss import g_truss_force
 
 PAD = 512
@@ -160,7 +161,7 @@ class ExplicitProgram:
         self.B = int(n_blocks)
         self.W = int(lanes)
         self.geometry = geometry
-        self.linear = geometry != "large-deformation"
+        self.linear = Geometry.of(geometry).constant_stiffness
         self.with_beta = bool(with_beta)
         self.lowpass = bool(lowpass) and self.with_beta
         if layout not in LAYOUTS:

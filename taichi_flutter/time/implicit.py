@@ -23,7 +23,8 @@ import scipy.sparse.linalg as spla
 from taichi_flutter.fem import rotations
 from taichi_flutter.fem.static import ConvergenceError, factorize
 from taichi_flutter.fem.state import StructuralState
-from taichi_flutter.fem.system import Evaluation, StructuralSystem, check_geometry
+from taichi_flutter.fem.geometry import Geometry
+from taichi_flutter.fem.system import Evaluation, StructuralSystem
 from taichi_flutter.time.implicit_assembly import (FixedPattern, OrderedLU, bincount, combine_external,
                                                    matrix_signature, same_signature)
 from taichi_flutter.time.implicit_schemes import Scheme, generalized_alpha, hht, newmark
@@ -183,7 +184,7 @@ class ImplicitSolver:
                  external=None, newton: str = "full", predictor: str = "displacement", force_tol: float = 1e-8,
                  max_iterations: int = 25, max_cuts: int = 4, roundoff_factor: float = 100.0,
                  exact_inertia_above: float = 1e-2):
-        check_geometry(geometry)
+        geometry = Geometry.of(geometry)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt!r}")
         if rayleigh_stiffness not in ("committed", "initial"):
@@ -198,7 +199,7 @@ class ImplicitSolver:
         self.dt = float(dt)
         self.scheme = scheme or newmark()
         self.geometry = geometry
-        self.large = geometry == "large-deformation"
+        self.large = not geometry.constant_stiffness
         self.rayleigh = (0.0, 0.0) if rayleigh is None else (float(rayleigh[0]), float(rayleigh[1]))
         self.rayleigh_stiffness = rayleigh_stiffness
         self.external = _as_external(external)
@@ -249,15 +250,14 @@ class ImplicitSolver:
         # a tangent of the static force is meant (K_ref, Rayleigh damping).
         self._pat = FixedPattern(self) if self.large else None
         self._gyro_slot_cache: dict = {}
-        ev0 = system.evaluate(self.state0, tangent=True)
-        if self.large:
+        ev0 = system.evaluate(self.state0, tangent=False)
+        if self.large:  # the same tangent in the fixed pattern the Newton iterations update in place
             f0, K0 = self._pat.evaluate(self.state0)
             ev0 = Evaluation(f0, self._pat.matrix(K0), ev0.truss_axial_force, ev0.beam_local_force)
-        self.T0 = self.dofs.transformation(self.state0)
-        if geometry == "linear":
-            self.K_ref = system.reduce_matrix(system.linear_stiffness_full(), self.state0)
-        else:
             self.K_ref = self._static_tangent(ev0.K, self.state0, self.f_dead)
+        else:
+            self.K_ref = system.initial_tangent(self.state0, geometry, f_ext=self.f_dead)
+        self.T0 = self.dofs.transformation(self.state0)
         self._ev0 = ev0
         self.M0 = (self.T0.T @ self.mass_matrix_full(self.state0.R) @ self.T0).tocsr()
         self._kdiag = float(np.abs(self.K_ref.diagonal()).max()) if self.K_ref.shape[0] else 1.0

@@ -161,7 +161,7 @@ def test_dt_above_limit_is_refused_and_bound_is_conservative(cable_model):
     system = StructuralSystem(cable_model)
     st0 = StructuralState.initial(cable_model)
     f = system.external_force("dead")
-    K = system.tangent(st0, "large-deformation", f_ext=f)
+    K = system.initial_tangent(st0, "large-deformation", f_ext=f)
     M = system.mass_matrix(st0)
     w_power = power_iteration_omega_max(K, M)
     beta = 2e-4
