@@ -208,7 +208,9 @@ class FDTable:
     def _amp_text(self, a):
         return f"{np.rad2deg(a):.4g} deg" if self.amplitude_dof == "alpha" else f"{a:.4g} m"
 
-    def _check_Vr(self, Vr, level):
+    def check_reduced_velocity(self, Vr, level):
+        """ValueError (or, with ``extrapolate``, a RuntimeWarning) where a reduced velocity ``Vr`` lies outside
+        the tabulated range of amplitude ``level``."""
         lo, hi = level.Vr[0], level.Vr[-1]
         bad = (Vr < lo * (1 - 1e-12)) | (Vr > hi * (1 + 1e-12))
         if np.any(bad):
@@ -225,7 +227,7 @@ class FDTable:
         Vr = np.asarray(2 * np.pi / np.asarray(K, dtype=float) if Vr is None else Vr, dtype=float)
         out = {n: np.zeros(Vr.shape) for n in cv.FD_NAMES}
         for level, w in self._bracket(amplitude):
-            self._check_Vr(Vr, level)
+            self.check_reduced_velocity(Vr, level)
             for n, v in level.evaluate(Vr).items():
                 out[n] = out[n] + w * v
         return out

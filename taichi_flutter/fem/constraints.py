@@ -34,6 +34,7 @@ class DofMap:
     n_free : int            number of independent DOFs
     free_index : (N, 6) int index of each nodal DOF among the independent DOFs; -1 fixed, -2 slave
     master_of : (N,) int    master node of each slave, -1 elsewhere
+    free_full : (n_free,) int  full DOF index (6 node + dof) of each independent DOF
     """
 
     def __init__(self, model):
@@ -56,17 +57,17 @@ class DofMap:
         self.n_free = int(free.sum())
         self.slaves = np.flatnonzero(is_slave)
         self.masters = self.master_of[self.slaves]
-        self._free_full = np.flatnonzero(free.ravel())  # full DOF index of each independent DOF
+        self.free_full = np.flatnonzero(free.ravel())
         self._link_offset0 = model.coords[self.slaves] - model.coords[self.masters]
 
     def describe(self, reduced_index: int) -> str:
         """'node 12 uz' for an independent DOF index."""
-        full = int(self._free_full[reduced_index])
+        full = int(self.free_full[reduced_index])
         return f"node {int(self.model.node_ids[full // 6])} {DOF_NAMES[full % 6]}"
 
     def transformation(self, state: StructuralState) -> sp.csr_matrix:
         """Sparse T (n_full, n_free) with dq_full = T dq_red about ``state``."""
-        rows = [self._free_full]
+        rows = [self.free_full]
         cols = [np.arange(self.n_free)]
         vals = [np.ones(self.n_free)]
         if len(self.slaves):
@@ -117,12 +118,12 @@ class DofMap:
     def expand(self, dq_red: np.ndarray) -> np.ndarray:
         """(n_free,) -> (N, 6) with zeros at fixed and slave DOFs."""
         out = np.zeros(self.n_full)
-        out[self._free_full] = dq_red
+        out[self.free_full] = dq_red
         return out.reshape(-1, 6)
 
     def restrict(self, v_full: np.ndarray) -> np.ndarray:
         """(N, 6) or (6N,) -> (n_free,) picking the independent DOFs (no constraint transfer)."""
-        return np.asarray(v_full).reshape(-1)[self._free_full]
+        return np.asarray(v_full).reshape(-1)[self.free_full]
 
     def apply_increment(self, state: StructuralState, dq_red: np.ndarray) -> StructuralState:
         """New state after an increment of the independent DOFs: translations added, rotations updated

@@ -114,7 +114,7 @@ def _effective_masses(system, state, M, vecs, T):
     n = system.model.n_nodes
     eff = np.zeros((vecs.shape[1], 6))
     tot = np.zeros(6)
-    free_full = system.dofs._free_full
+    free_full = system.dofs.free_full
     for d in range(6):
         r = np.zeros((n, 6))
         if d < 3:

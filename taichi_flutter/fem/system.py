@@ -60,7 +60,7 @@ class StructuralSystem:
             n_nodes=model.n_nodes,
         )
         self.mass: LumpedMass = lumped_mass(model, rotary_floor=rotary_floor)
-        self._spring_full = model.springs.reshape(-1)
+        self.spring_stiffness = model.springs.reshape(-1)  # (6 N,) nodal spring stiffness, full DOFs
         self._linear_K_full = None
 
     # --- loads -----------------------------------------------------------------------------------
@@ -88,27 +88,29 @@ class StructuralSystem:
         x = self.model.coords + state.u
         ev = self.elements.evaluate(x, state.R, tangent=tangent, geometric=geometric)
         f = self.assembler.vector(ev.beam_force, ev.truss_force)
-        f += self._spring_force(state)
+        f += self.spring_force(state)
         K = K_full = None
         if tangent:
-            K_full = self.assembler.matrix(ev.beam_tangent, ev.truss_tangent) + sp.diags(self._spring_full)
+            K_full = self.assembler.matrix(ev.beam_tangent, ev.truss_tangent) + sp.diags(self.spring_stiffness)
             K = self.reduce_matrix(K_full, state)
             if geometric:
                 f_net = f if f_ext is None else f - f_ext
                 K = K + self.dofs.link_geometric_stiffness(state, f_net)
         return Evaluation(f, K, ev.truss_axial_force, ev.beam_local_force, K_full)
 
-    def _spring_force(self, state: StructuralState) -> np.ndarray:
-        if not self._spring_full.any():
+    def spring_force(self, state: StructuralState) -> np.ndarray:
+        """(6 N,) force of the nodal springs at ``state`` (translations from the reference geometry, rotation
+        vectors of the nodal rotations)."""
+        if not self.spring_stiffness.any():
             return np.zeros(self.dofs.n_full)
         d = np.concatenate([state.u, rotations.np_log_so3(state.R)], axis=1).reshape(-1)
-        return self._spring_full * d
+        return self.spring_stiffness * d
 
     def linear_stiffness_full(self) -> sp.csr_matrix:
         """Material stiffness at the reference geometry, no prestress (geometry ``linear``), full DOFs."""
         if self._linear_K_full is None:
             Kb, Kt = self.elements.linear_stiffness(self.model.coords)
-            self._linear_K_full = self.assembler.matrix(Kb, Kt) + sp.diags(self._spring_full)
+            self._linear_K_full = self.assembler.matrix(Kb, Kt) + sp.diags(self.spring_stiffness)
         return self._linear_K_full
 
     # --- reduction -------------------------------------------------------------------------------

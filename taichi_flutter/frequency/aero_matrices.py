@@ -114,7 +114,7 @@ def _level_evaluator(aero):
 
         def table_levels(K):
             v = 2 * np.pi / K
-            aero._check_Vr(np.array([v]), aero.levels[0])  # the table's own range check / warning
+            aero.check_reduced_velocity(np.array([v]), aero.levels[0])  # the table's own range check / warning
             vals = interp(v)  # (n_levels, n_fds)
             fds = {n: vals[:, i] for i, n in enumerate(names)}
             return transfer_from_fds(np.full(len(levels), K), fds)
@@ -143,6 +143,8 @@ class DeckAero:
     nodes : (n_deck,) node indices;  x : (n_deck,) arc length along the deck (m)
     tributary : (n_deck,) tributary lengths (m); segment : (n_deck - 1,) segment lengths (m)
     S : sparse (n_free, 3 n_deck): reduced DOFs <- deck aerodynamic forces; S^T: deck motions <- DOFs
+    mass_weights : (n_deck, 3) square roots of the deck nodes' lumped masses (h: z, p: y) and polar
+                   inertias (alpha: about x), kg^0.5 and (kg m^2)^0.5: deck motions weighted by kinetic energy
     """
 
     def __init__(self, system, state, B: float, rho: float = cv.AIR_DENSITY, group: str = "deck",
@@ -157,6 +159,9 @@ class DeckAero:
         self.x = deck_arc_length(model, self.nodes, state.u, group)
         self.segment = np.diff(self.x)
         self.tributary = tributary_lengths(self.x)
+        mass = system.mass
+        self.mass_weights = np.sqrt(np.stack([mass.translational[self.nodes, 2], mass.translational[self.nodes, 1],
+                                              mass.rotational[self.nodes, 0, 0]], axis=1))
         n_deck = len(self.nodes)
         rows, cols, vals = [], [], []
         for c, name in enumerate(cv.AERO_MOTIONS):

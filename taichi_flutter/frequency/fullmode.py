@@ -319,22 +319,10 @@ def _shift(lam: complex) -> complex:
     return lam + 1e-3 * abs(lam) * (0.3 + 1.0j)
 
 
-def _deck_weights(solver) -> np.ndarray:
-    """(n_deck, 3) square roots of the deck nodes' lumped masses (h, p) and polar inertia (alpha)."""
-    w = getattr(solver, "_deck_w", None)
-    if w is None:
-        mass = solver.problem.system.mass
-        nodes = solver.deck.nodes
-        w = np.sqrt(np.stack([mass.translational[nodes, 2], mass.translational[nodes, 1],
-                              mass.rotational[nodes, 0, 0]], axis=1))
-        solver._deck_w = w
-    return w
-
-
 def track_vector(solver, x):
     """The vector branches are matched by: the deck motion (h, p, alpha) weighted by the square roots
     of the deck's lumped masses and polar inertias (a kinetic-energy MAC of the deck)."""
-    return (solver.deck_motion(x) * _deck_weights(solver)).ravel()
+    return (solver.deck_motion(x) * solver.deck.mass_weights).ravel()
 
 
 def deck_share(solver, x, t=None) -> float:

@@ -237,7 +237,7 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
         solver.restore(ckpt)
         log(f"resuming from {ckpt_path} at t = {resumed_from:.6g} s (step {int(ckpt['state'].step)})")
 
-    step0 = solver.get_state().step if prev is not None else 0
+    step0 = solver.step if prev is not None else 0
     remaining = n_steps - step0
     log(f"{batch.model.name}: {C} cases, {spec.geometry}, dt = {dt:.6g} s (limit {sb.dt_limit:.6g} s), "
         f"{n_steps} steps to t = {n_steps * dt:.6g} s" + (f", {remaining} to go" if prev is not None else ""))
@@ -258,7 +258,7 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
     run_t0 = time.perf_counter()
 
     def snapshot(complete: bool):
-        steps = solver.get_state().step - step0
+        steps = solver.step - step0
         extra = dict(hooks.attrs)
         if plugins:
             import json
@@ -271,7 +271,7 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
 
     def checkpoint():
         res = snapshot(False)
-        S = solver.get_state().step
+        S = solver.step
         for rd in res.recorders.values():
             keep = (S + rd.every - 1) // rd.every  # samples of steps < S (the next run records step S)
             rd.t, rd.data = rd.t[:keep], rd.data[:, :keep]

@@ -152,7 +152,7 @@ def explicit_results(batch: Batch, solver, recorders, dt: float, n_steps: int, s
         "dt": float(dt), "dt_limit": float(sb.dt_limit), "dt_safety": float(dt / sb.dt_limit),
         "omega_max_bound": float(sb.omega_max), "omega_max_bound_where": sb.which,
         "duration": float(n_steps * dt), "n_steps": int(n_steps), "n_cases": int(C),
-        "step": int(solver.get_state().step), "time": float(solver.get_state().t),
+        "step": int(solver.step), "time": float(solver.time),
         "lanes": int(solver.lanes),
         "wall_s_total": float(timing.wall_total), "run_wall_s": float(timing.run_wall),
         "case_steps_per_s": float(timing.case_steps / max(timing.run_wall, 1e-12)) if timing.case_steps else 0.0,

@@ -468,7 +468,7 @@ class ExplicitSolver:
             T0 = dm.transformation(st0)
             K = system.initial_tangent(st0, self.geometry, f_ext=self.f_dead)
             ev = system.evaluate(st0, tangent=False)
-            P = sp.csr_matrix((np.ones(dm.n_free), (dm._free_full, np.arange(dm.n_free))), shape=(6 * N, dm.n_free))
+            P = sp.csr_matrix((np.ones(dm.n_free), (dm.free_full, np.arange(dm.n_free))), shape=(6 * N, dm.n_free))
             Kn = sp.bsr_matrix((P @ K @ P.T).tocsr(), blocksize=(6, 6))
             Kn.sort_indices()
             plan.update(kb_ptr=Kn.indptr.astype(np.int64), kb_col=Kn.indices.astype(np.int64),
@@ -721,18 +721,15 @@ class ExplicitSolver:
             prog.advance(0, 1.0, self._t, self._step, 0, self._step, 0)  # zero steps: nothing changes
         return _time.perf_counter() - t0
 
-    def simulate(self, state_in: ExplicitState | None, state_out: ExplicitState | None, n_steps: int, dt,
-                 chunk: int | None = None) -> ExplicitResult:
-        """Advance ``n_steps`` steps of size ``dt`` from ``state_in`` (None: the solver's current state) and
-        write the final state into ``state_out`` (None: leave it on the device). Recorders accumulate."""
-        if state_in is not None:
-            self.set_state(state_in)
-        res = self.run(n_steps, dt, chunk=chunk)
-        if state_out is not None:
-            s = res.state
-            state_out.u, state_out.R, state_out.v, state_out.omega = s.u, s.R, s.v, s.omega
-            state_out.t, state_out.step, state_out.started = s.t, s.step, s.started
-        return res
+    @property
+    def step(self) -> int:
+        """The clock: steps of the current state since its history began (``ExplicitState.step``)."""
+        return self._step
+
+    @property
+    def time(self) -> float:
+        """The clock: time of the current state (s), ``ExplicitState.t``."""
+        return self._t
 
     def run(self, n_steps: int, dt="auto", state: ExplicitState | None = None, chunk: int | None = None,
             verbose: bool | None = None, callback=None) -> ExplicitResult:
@@ -740,7 +737,7 @@ class ExplicitSolver:
 
         ``callback(solver, steps_done, n_steps)``, if given, is called after every chunk (kernel launch),
         between launches: progress bars, checkpoints (:meth:`checkpoint`; the recorders then hold every
-        sample of a step before ``solver.get_state().step``).
+        sample of a step before ``solver.step``).
 
         Returns an :class:`ExplicitResult` (final state, recorders, instabilities, timing).
         """
@@ -806,7 +803,7 @@ class ExplicitSolver:
         self.state = final
         insts = self.instabilities(dt)
         for rec in self.recorders:
-            rec.labels = [f"node {int(self.model.node_ids[n])} {_code_name(c)}" for n, c in rec.channels]
+            rec.labels = [f"node {int(self.model.node_ids[n])} {channel_dof_name(c)}" for n, c in rec.channels]
         return ExplicitResult(final, self.recorders, insts, dt, n_steps, wall,
                               n_steps * self.n_cases / max(wall, 1e-12), dict(self.info))
 
@@ -836,7 +833,8 @@ conversion to an :class:`ExplicitState` and back is exact only to round-off), th
 instability status."""
 
 
-def _code_name(c: int) -> str:
+def channel_dof_name(c: int) -> str:
+    """The dof name of a recorder channel code: ``ux`` ... ``rz`` (0-5), then the velocity names."""
     return DOF_NAMES[c] if c < 6 else Recorder._VEL[c - 6]
 
 

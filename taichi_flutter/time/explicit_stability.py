@@ -150,7 +150,7 @@ def gershgorin_frequency_bound(system, K, M) -> tuple[float, str]:
 
     dm = system.dofs
     n_free = dm.n_free
-    node_of = dm._free_full // 6
+    node_of = dm.free_full // 6
     M = sp.csr_matrix(M)
     rows, cols, vals = [], [], []
     order = np.argsort(node_of, kind="stable")

@@ -140,7 +140,7 @@ class FixedPattern:
 
         asm = system.assembler
         bd, td = asm.beam_dofs, asm.truss_dofs
-        self.springs = np.flatnonzero(system._spring_full)
+        self.springs = np.flatnonzero(system.spring_stiffness)
         ri = np.concatenate([np.repeat(bd, 12, axis=1).ravel(), np.repeat(td, 6, axis=1).ravel(), self.springs])
         ci = np.concatenate([np.tile(bd, (1, 12)).ravel(), np.tile(td, (1, 6)).ravel(), self.springs])
         self.k_contrib = contributions(ri.astype(np.int64), ci.astype(np.int64))
@@ -267,11 +267,11 @@ class FixedPattern:
         x = sys_.model.coords + state.u
         ev = sys_.elements.evaluate(x, state.R, tangent=tangent, geometric=True)
         f = sys_.assembler.vector(ev.beam_force, ev.truss_force)
-        f += sys_._spring_force(state)
+        f += sys_.spring_force(state)
         if not tangent:
             return f, None
         flat = np.concatenate([np.asarray(ev.beam_tangent).reshape(-1), np.asarray(ev.truss_tangent).reshape(-1),
-                               sys_._spring_full[self.springs]])
+                               sys_.spring_stiffness[self.springs]])
         tv, r = self._tv(x)
         data = self._reduce(self.k_contrib, flat, tv)
         if r is not None:

@@ -74,11 +74,11 @@ class RecorderData:
     @classmethod
     def from_recorder(cls, rec, model) -> "RecorderData":
         """The history of an explicit-solver :class:`~taichi_flutter.time.explicit.Recorder` after a run."""
-        from taichi_flutter.time.explicit import _code_name
+        from taichi_flutter.time.explicit import channel_dof_name
 
         nodes = np.array([n for n, _ in rec.channels], dtype=np.int64)
         return cls(rec.name, rec.t, rec.data, nodes, model.node_ids[nodes].astype(np.int64),
-                   [_code_name(c) for _, c in rec.channels], rec.every)
+                   [channel_dof_name(c) for _, c in rec.channels], rec.every)
 
     @property
     def labels(self) -> list:
