@@ -290,116 +290,26 @@ def fit_rf(aero, *, n_lags: int = 2, lag_layout: str = "level", use_A3: bool = F
     -------
     (RFModel, FitReport)
     """
-    if lag_layout not in ("level", "shared"):
-        raise ValueError(f"lag_layout {lag_layout!r}: use 'level' or 'shared'")
-    if constraints not in ("quasi-steady", "none"):
-        raise ValueError(f"constraints {constraints!r}: use 'quasi-steady' or 'none'")
-    lo, hi = map(float, lag_bounds)
-    if not (0 < lo < hi):
-        raise ValueError(f"lag_bounds {lag_bounds!r}: need 0 < lo < hi")
-    if n_lags < 0:
-        raise ValueError(f"n_lags {n_lags!r} must be >= 0")
+    lo, hi = _check_fit_options(n_lags, lag_layout, lag_bounds, constraints)
     components = tuple(tuple(c) for c in components)
     sl = aero.static_slopes() if hasattr(aero, "static_slopes") else (None, None)
     dCL = dCL_dalpha if dCL_dalpha is not None else sl[0]
     dCM = dCM_dalpha if dCM_dalpha is not None else sl[1]
-
-    def A1_of(f, x):
-        if constraints == "none":
-            return None
-        if x != "alpha":
-            return 0.0
-        if f == "L":
-            return None if dCL is None else float(dCL)
-        if f == "M":
-            return None if dCM is None else float(dCM)
-        return None
-
     amps = aero.amplitudes
     level_amps = [None] if amps is None else list(amps)
-    # data per level: K points and data transfer
-    data = []
-    for j, amp in enumerate(level_amps):
-        if K is None:
-            Kj = 2 * np.pi / aero.levels[j].Vr
-        else:
-            Kj = np.asarray(K, dtype=float)
-        Qj = aero.transfer(Kj, amp)
-        data.append((Kj, Qj))
-    scales = {}
-    for j, (Kj, Qj) in enumerate(data):
-        for (f, x) in components:
-            q = Qj[:, FORCE_INDEX[f], MOTION_INDEX[x]]
-            sc = float(np.max(np.abs(q)))
-            scales[(j, f, x)] = sc if sc > 0 else 1.0
-
-    def residual(lags, jobs):
-        lags = np.sort(lags)
-        out = []
-        for (j, f, x) in jobs:
-            Kj, Qj = data[j]
-            q = Qj[:, FORCE_INDEX[f], MOTION_INDEX[x]]
-            out.append(_solve_component(Kj, q, lags, A1_of(f, x), use_A3, scales[(j, f, x)])[2])
-        return np.concatenate(out)
-
-    def best_lags(jobs):
-        if n_lags == 0:
-            return np.zeros(0)
-        best = None
-        for x0 in _initial_lag_sets(n_lags, (lo, hi)):
-            sol = least_squares(residual, x0, args=(jobs,), bounds=(lo, hi), method="trf",
-                                x_scale="jac", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=400)
-            if best is None or sol.cost < best.cost:
-                best = sol
-        return np.sort(best.x)
-
+    fit = _LagFit(_fit_data(aero, level_amps, K), components, n_lags, (lo, hi), use_A3,
+                  _quasi_steady_A1(constraints, dCL, dCM))
     nL = len(level_amps)
+    if lag_layout == "shared":
+        jobs = [(j, f, x) for j in range(nL) for (f, x) in components]
+        shared = fit.best_lags(jobs)
+        lag_sets = {job: shared for job in jobs}
+    else:
+        lag_sets = {(j, f, x): fit.best_lags([(j, f, x)]) for j in range(nL) for (f, x) in components}
     poly = np.zeros((nL, 3, 3, 3))
     lag_d = np.zeros((nL, 3, 3, n_lags))
     lag_A = np.zeros((nL, 3, 3, n_lags))
-    lag_sets = {}
-    if lag_layout == "shared":
-        jobs = [(j, f, x) for j in range(nL) for (f, x) in components]
-        shared = best_lags(jobs)
-        for job in jobs:
-            lag_sets[job] = shared
-    else:
-        for j in range(nL):
-            for (f, x) in components:
-                lag_sets[(j, f, x)] = best_lags([(j, f, x)])
-    reports = []
-    for j in range(nL):
-        Kj, Qj = data[j]
-        res_all = []
-        lags_rep, at_bound = {}, []
-        for (f, x) in components:
-            q = Qj[:, FORCE_INDEX[f], MOTION_INDEX[x]]
-            lags = lag_sets[(j, f, x)]
-            p, a, res = _solve_component(Kj, q, lags, A1_of(f, x), use_A3, scales[(j, f, x)])
-            fi, xi = FORCE_INDEX[f], MOTION_INDEX[x]
-            poly[j, fi, xi] = p
-            lag_d[j, fi, xi] = lags
-            lag_A[j, fi, xi] = a
-            res_all.append(res)
-            lags_rep[component_key(f, x)] = [float(v) for v in lags]
-            for v in lags:
-                if abs(v - lo) <= 1e-3 * lo or abs(v - hi) <= 1e-3 * hi:
-                    at_bound.append((component_key(f, x), float(v)))
-        # unused lag slots (components not fitted) keep d = 1 with A = 0 (harmless)
-        lag_d[j][lag_d[j] == 0] = 1.0
-        Qfit = roger_transfer(Kj, poly[j], lag_d[j], lag_A[j])
-        fd_data = fds_from_transfer(Kj, Qj)
-        fd_fit = fds_from_transfer(Kj, Qfit)
-        errs = {}
-        for (f, x) in components:
-            for name in TRANSFER_FDS[(f, x)]:
-                dv, fv = fd_data[name], fd_fit[name]
-                ref = float(np.max(np.abs(dv)))
-                err = fv - dv
-                errs[name] = {"rms_rel": float(np.sqrt(np.mean(err**2)) / ref) if ref > 0 else 0.0,
-                              "max_abs": float(np.max(np.abs(err)))}
-        reports.append(LevelReport(level_amps[j], errs, lags_rep, at_bound,
-                                   float(np.sqrt(np.mean(np.concatenate(res_all) ** 2)))))
+    reports = [fit.level(j, level_amps[j], lag_sets, poly[j], lag_d[j], lag_A[j]) for j in range(nL)]
     meta = {"source": getattr(aero, "source_path", "<memory>"), "fit_constraints": constraints}
     if dCL is not None:
         meta["dCL_dalpha"] = float(dCL)
@@ -410,6 +320,122 @@ def fit_rf(aero, *, n_lags: int = 2, lag_layout: str = "level", use_A3: bool = F
                     B=float(getattr(aero, "B", 1.0)), amplitude_dof=getattr(aero, "amplitude_dof", "alpha"),
                     meta=meta)
     return model, FitReport(reports, lag_layout, (lo, hi), n_lags, use_A3, constraints)
+
+
+def _check_fit_options(n_lags, lag_layout, lag_bounds, constraints):
+    """(lo, hi) of ``lag_bounds``; ValueError for an option of :func:`fit_rf` out of its range."""
+    if lag_layout not in ("level", "shared"):
+        raise ValueError(f"lag_layout {lag_layout!r}: use 'level' or 'shared'")
+    if constraints not in ("quasi-steady", "none"):
+        raise ValueError(f"constraints {constraints!r}: use 'quasi-steady' or 'none'")
+    lo, hi = map(float, lag_bounds)
+    if not (0 < lo < hi):
+        raise ValueError(f"lag_bounds {lag_bounds!r}: need 0 < lo < hi")
+    if n_lags < 0:
+        raise ValueError(f"n_lags {n_lags!r} must be >= 0")
+    return lo, hi
+
+
+def _quasi_steady_A1(constraints, dCL, dCM):
+    """``A1(force, motion)``: the fixed A1 of a component (Eq. 37), None where it is fitted."""
+    def A1_of(f, x):
+        if constraints == "none":
+            return None
+        if x != "alpha":
+            return 0.0
+        if f == "L":
+            return None if dCL is None else float(dCL)
+        if f == "M":
+            return None if dCM is None else float(dCM)
+        return None
+    return A1_of
+
+
+def _fit_data(aero, level_amps, K):
+    """Per level: (reduced frequencies K (n_K,), the provider's transfer Q (n_K, 3, 3)) to fit."""
+    data = []
+    for j, amp in enumerate(level_amps):
+        Kj = 2 * np.pi / aero.levels[j].Vr if K is None else np.asarray(K, dtype=float)
+        data.append((Kj, aero.transfer(Kj, amp)))
+    return data
+
+
+@dataclass
+class _LagFit:
+    """The variable-projection fit of :func:`fit_rf`: ``data`` per level (K, Q), the fitted components, the
+    lag count and bounds, whether A3 is fitted, and the rule ``A1_of(force, motion)`` of the fixed A1."""
+
+    data: list
+    components: tuple
+    n_lags: int
+    bounds: tuple
+    use_A3: bool
+    A1_of: object
+
+    def __post_init__(self):
+        self.scales = {}  # (level, force, motion) -> max |Q| of that component (1 where it is zero)
+        for j, (_, Qj) in enumerate(self.data):
+            for (f, x) in self.components:
+                sc = float(np.max(np.abs(Qj[:, FORCE_INDEX[f], MOTION_INDEX[x]])))
+                self.scales[(j, f, x)] = sc if sc > 0 else 1.0
+
+    def solve(self, job, lags):
+        """(poly[3], lag_A[n], normalised residual) of component ``job`` = (level, force, motion)."""
+        j, f, x = job
+        Kj, Qj = self.data[j]
+        q = Qj[:, FORCE_INDEX[f], MOTION_INDEX[x]]
+        return _solve_component(Kj, q, lags, self.A1_of(f, x), self.use_A3, self.scales[job])
+
+    def residual(self, lags, jobs):
+        lags = np.sort(lags)
+        return np.concatenate([self.solve(job, lags)[2] for job in jobs])
+
+    def best_lags(self, jobs):
+        """The lags (sorted) of the best of several bounded least-squares starts, shared by ``jobs``."""
+        if self.n_lags == 0:
+            return np.zeros(0)
+        lo, hi = self.bounds
+        best = None
+        for x0 in _initial_lag_sets(self.n_lags, (lo, hi)):
+            sol = least_squares(self.residual, x0, args=(jobs,), bounds=(lo, hi), method="trf",
+                                x_scale="jac", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=400)
+            if best is None or sol.cost < best.cost:
+                best = sol
+        return np.sort(best.x)
+
+    def level(self, j, amplitude, lag_sets, poly, lag_d, lag_A) -> LevelReport:
+        """Fill level ``j``'s coefficients ``poly`` (3, 3, 3), ``lag_d``, ``lag_A`` (3, 3, n) with the lags
+        ``lag_sets`` and report the fit against the data's FDs."""
+        lo, hi = self.bounds
+        Kj, Qj = self.data[j]
+        res_all, lags_rep, at_bound = [], {}, []
+        for (f, x) in self.components:
+            lags = lag_sets[(j, f, x)]
+            p, a, res = self.solve((j, f, x), lags)
+            fi, xi = FORCE_INDEX[f], MOTION_INDEX[x]
+            poly[fi, xi], lag_d[fi, xi], lag_A[fi, xi] = p, lags, a
+            res_all.append(res)
+            lags_rep[component_key(f, x)] = [float(v) for v in lags]
+            at_bound += [(component_key(f, x), float(v)) for v in lags
+                         if abs(v - lo) <= 1e-3 * lo or abs(v - hi) <= 1e-3 * hi]
+        lag_d[lag_d == 0] = 1.0  # unused lag slots (components not fitted) keep d = 1 with A = 0 (harmless)
+        errs = _fd_errors(Kj, Qj, roger_transfer(Kj, poly, lag_d, lag_A), self.components)
+        return LevelReport(amplitude, errs, lags_rep, at_bound, float(np.sqrt(np.mean(np.concatenate(res_all) ** 2))))
+
+
+def _fd_errors(K, Q_data, Q_fit, components) -> dict:
+    """Per FD of the fitted components: RMS error relative to its largest |value| and largest |error|."""
+    fd_data = fds_from_transfer(K, Q_data)
+    fd_fit = fds_from_transfer(K, Q_fit)
+    errs = {}
+    for (f, x) in components:
+        for name in TRANSFER_FDS[(f, x)]:
+            dv, fv = fd_data[name], fd_fit[name]
+            ref = float(np.max(np.abs(dv)))
+            err = fv - dv
+            errs[name] = {"rms_rel": float(np.sqrt(np.mean(err**2)) / ref) if ref > 0 else 0.0,
+                          "max_abs": float(np.max(np.abs(err)))}
+    return errs
 
 
 # ---------------------------------------------------------------------------------------------------

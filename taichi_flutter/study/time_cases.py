@@ -18,7 +18,7 @@ from taichi_flutter.time.flutter_start import BranchMotion
 RECORDED_DOFS = ("uz", "uy", "rx")
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TimeRun:
     """One geometry's batched run.
 
@@ -221,14 +221,17 @@ def merge_runs(runs: list) -> TimeRun:
     rep["cases"] = sum((r.plugin_report["cases"] for r in runs), [])
     wall = sum(r.wall_s for r in runs)
     steps = sum(r.throughput * r.wall_s for r in runs)
-    return TimeRun(runs[0].geometry, cat("speeds"), cat("dampings"), runs[0].t_mid[:T1],
-                   np.concatenate([r.mid[:, :T1] for r in runs]), runs[0].t_deck[:T2],
-                   np.concatenate([r.deck[:, :T2] for r in runs]), runs[0].deck_nodes, runs[0].mid_node,
-                   min(r.dt for r in runs), insts, cat("tracked_amplitude"), rep,
-                   sum((r.extrapolation for r in runs), []), wall, steps / max(wall, 1e-12),
-                   "; ".join(r.memory for r in runs), sum((r.recorders for r in runs), []),
-                   (np.concatenate([r.rayleigh[0] for r in runs]), np.concatenate([r.rayleigh[1] for r in runs])),
-                   sum((list(r.start_kind) for r in runs), []), cat("start_amplitude"))
+    return TimeRun(geometry=runs[0].geometry, speeds=cat("speeds"), dampings=cat("dampings"),
+                   t_mid=runs[0].t_mid[:T1], mid=np.concatenate([r.mid[:, :T1] for r in runs]),
+                   t_deck=runs[0].t_deck[:T2], deck=np.concatenate([r.deck[:, :T2] for r in runs]),
+                   deck_nodes=runs[0].deck_nodes, mid_node=runs[0].mid_node, dt=min(r.dt for r in runs),
+                   instabilities=insts, tracked_amplitude=cat("tracked_amplitude"), plugin_report=rep,
+                   extrapolation=sum((r.extrapolation for r in runs), []), wall_s=wall,
+                   throughput=steps / max(wall, 1e-12), memory="; ".join(r.memory for r in runs),
+                   recorders=sum((r.recorders for r in runs), []),
+                   rayleigh=(np.concatenate([r.rayleigh[0] for r in runs]),
+                             np.concatenate([r.rayleigh[1] for r in runs])),
+                   start_kind=sum((list(r.start_kind) for r in runs), []), start_amplitude=cat("start_amplitude"))
 
 
 def batch_path(outdir, geometry: str, damping: float):
@@ -282,12 +285,15 @@ def load_time_run(path, model, config, geometry: str, damping: float, spec=None)
         warnings = [f"case {c} (U = {e['speed']:g} m/s): amplitude above the top RF level {np.rad2deg(hi):.4g} deg for "
                     f"{e['steps_above_range_max']} steps at a deck node: the top level was held (FD table extrapolated)"
                     for c, e in enumerate(report.get("cases", [])) if e.get("steps_above_range_max")]
-    return TimeRun(geometry, speeds, np.full(C, float(damping)), mid_rec.t, _to_aero(mid_rec.data[:, :, :3]),
-                   deck_rec.t, _to_aero(deck), deck_nodes, mid, float(a["dt"]), insts,
-                   np.asarray(plugin["tracked_amplitude"]), report, warnings, float(a.get("run_wall_s", 0.0)),
-                   float(a.get("case_steps_per_s", 0.0)), str(a.get("memory_report", "")), [mid_rec, deck_rec],
-                   (np.asarray(cs["rayleigh_alpha"], float), np.asarray(cs["rayleigh_beta"], float)),
-                   [str(k) for k in cs["start"]], np.asarray(cs["start_amplitude"], float))
+    return TimeRun(geometry=geometry, speeds=speeds, dampings=np.full(C, float(damping)), t_mid=mid_rec.t,
+                   mid=_to_aero(mid_rec.data[:, :, :3]), t_deck=deck_rec.t, deck=_to_aero(deck),
+                   deck_nodes=deck_nodes, mid_node=mid, dt=float(a["dt"]), instabilities=insts,
+                   tracked_amplitude=np.asarray(plugin["tracked_amplitude"]), plugin_report=report,
+                   extrapolation=warnings, wall_s=float(a.get("run_wall_s", 0.0)),
+                   throughput=float(a.get("case_steps_per_s", 0.0)), memory=str(a.get("memory_report", "")),
+                   recorders=[mid_rec, deck_rec],
+                   rayleigh=(np.asarray(cs["rayleigh_alpha"], float), np.asarray(cs["rayleigh_beta"], float)),
+                   start_kind=[str(k) for k in cs["start"]], start_amplitude=np.asarray(cs["start_amplitude"], float))
 
 
 def _unique_samples(rec):
