@@ -62,11 +62,14 @@ def cpu_peak_flops(threads: int) -> tuple[float, str]:
 
 
 def model_counts(solver):
+    from taichi_flutter.time.explicit_plan import BODY, CONSTRAINED, SLAVE, TRANSLATIONS_ONLY
+
     p = solver.plan
-    kind = p["kind"]
+    kind = p.kind
     deck = sum(len(pl.nodes) for pl in solver.plugins)
-    return dict(beams=len(p["b_nodes"]), trusses=len(p["t_nodes"]), translation_nodes=int((kind == 3).sum()),
-                rotation_nodes=int(((kind == 0) | (kind == 1)).sum()), slaves=int((kind == 2).sum()),
+    return dict(beams=len(p.corotational.b_nodes), trusses=len(p.corotational.t_nodes),
+                translation_nodes=int((kind == TRANSLATIONS_ONLY).sum()),
+                rotation_nodes=int(((kind == BODY) | (kind == CONSTRAINED)).sum()), slaves=int((kind == SLAVE).sum()),
                 plugin_nodes=deck, nodes=int(len(kind)))
 
 

@@ -42,14 +42,14 @@ import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 
 from .. import backend
 from ..conventions import DOF_INDEX, DOF_NAMES
 from ..fem import rotations
-from ..fem.state import StructuralState
 from ..fem.geometry import Geometry
+from ..fem.state import StructuralState
 from ..fem.system import StructuralSystem
+from .explicit_plan import SLAVE, ExplicitPlan, explicit_plan
 from .explicit_plugins import cases_from_lanes, lanes_from_cases
 from .explicit_stability import SAFETY, StabilityBound, stability_bound
 
@@ -276,7 +276,8 @@ class ExplicitSolver:
         self.bound = float(bound) if bound is not None else 10.0 * max(extent, 1.0)
         self.f_dead = self.system.external_force(load_case)
         self._check_nodes()
-        self.plan = self._plan()
+        self.plan: ExplicitPlan = explicit_plan(self.system, self.initial, self.geometry, self.f_dead,
+                                                [n for pl in self.plugins for n in pl.nodes])
         for pl in self.plugins:
             pl.validate(self.plan)
         self.chunk = int(chunk)
@@ -379,104 +380,6 @@ class ExplicitSolver:
                 raise ValueError(f"recorder {rec.name!r}: velocities of rigid-link slave node "
                                  f"{int(self.model.node_ids[n])} are not recorded (record its master)")
 
-    def _mass_blocks(self):
-        """Per non-slave node: the 6x6 rigid-cluster mass about the node in the reference frame, the
-        cluster rotary inertia Jb (3x3) and first moment mc = sum m_s r0_s (3,)."""
-        model, mass, dm = self.model, self.system.mass, self.system.dofs
-        N = model.n_nodes
-        M6 = np.zeros((N, 6, 6))
-        M6[:, [0, 1, 2], [0, 1, 2]] = mass.translational
-        M6[:, 3:, 3:] = mass.rotational
-        mc = np.zeros((N, 3))
-        for s, m in zip(dm.slaves, dm.masters):
-            r = model.coords[s] - model.coords[m]
-            Ms = np.diag(mass.translational[s])
-            S = rotations.np_skew(r)
-            M6[m, :3, :3] += Ms
-            M6[m, :3, 3:] += -Ms @ S
-            M6[m, 3:, :3] += S @ Ms
-            M6[m, 3:, 3:] += mass.rotational[s] - S @ Ms @ S
-            mc[m] += mass.translational[s].mean() * r
-        return M6, M6[:, 3:, 3:].copy(), mc
-
-    def _plan(self) -> dict:
-        model, system, dm = self.model, self.system, self.system.dofs
-        N = model.n_nodes
-        X = model.coords
-        st0 = self.initial
-        kind = np.zeros(N, np.int32)
-        constrained = model.fixed.any(axis=1) | dm.rotation_inactive
-        kind[constrained] = 1
-        has_slaves = np.zeros(N, bool)
-        has_slaves[dm.masters] = True
-        plugin_nodes = np.zeros(N, bool)
-        for pl in self.plugins:
-            plugin_nodes[pl.nodes] = True
-        kind[dm.rotation_inactive & ~has_slaves & ~plugin_nodes] = 3  # translations only (cable nodes)
-        kind[dm.slaves] = 2
-        free = ~model.fixed.copy()
-        free[dm.rotation_inactive, 3:] = False
-        M6, Jb, mc = self._mass_blocks()
-        minv = np.zeros((N, 6, 6))
-        for n in np.flatnonzero(kind != 2):
-            f = np.flatnonzero(free[n])
-            if kind[n] == 3 and np.abs(M6[n][:3, :3] - np.diag(np.diag(M6[n][:3, :3]))).max() > 0:
-                raise AssertionError("translation-only node with a non-diagonal mass")
-            if len(f) == 0:
-                continue
-            sub = M6[n][np.ix_(f, f)]
-            w = np.linalg.eigvalsh(0.5 * (sub + sub.T))
-            if w.min() <= 1e-12 * max(w.max(), 1e-300):
-                names = ", ".join(DOF_NAMES[d] for d in f)
-                raise ValueError(f"{model.source or model.name}: node {int(model.node_ids[n])} has no mass on some of "
-                                 f"its free DOFs ({names}): the explicit solver needs mass on every free DOF")
-            minv[n][np.ix_(f, f)] = np.linalg.inv(sub)
-        sl_ptr = np.zeros(N + 1, np.int64)
-        order = np.argsort(dm.masters, kind="stable")
-        np.add.at(sl_ptr, dm.masters + 1, 1)
-        sl_ptr = np.cumsum(sl_ptr)
-        sl_idx = dm.slaves[order]
-        r0 = np.zeros((N, 3))
-        r0[dm.slaves] = X[dm.slaves] - X[dm.masters]
-        plan = dict(N=N, kind=kind, minv=minv, sl_ptr=sl_ptr, sl_idx=sl_idx, r0=r0, jb=Jb, mc=mc,
-                    u0=st0.u.copy(), th0=rotations.np_log_so3(st0.R), R0=st0.R.copy(), spring=model.springs.copy(),
-                    free=free)
-        if not self.geometry.constant_stiffness:
-            plan["fdead"] = self.f_dead.reshape(N, 6).copy()
-            bn = model.beams.nodes.astype(np.int64)
-            tn = model.trusses.nodes.astype(np.int64)
-            bp = model.beam_properties()
-            tr = model.trusses
-            plan.update(
-                b_nodes=bn, b_d0=X[bn[:, 1]] - X[bn[:, 0]] if len(bn) else np.zeros((0, 3)),
-                b_frame=model.beam_frames(),
-                b_props=np.stack([model.beam_lengths(), bp["EA"], bp["GJ"], bp["EIy"], bp["EIz"]], axis=1)
-                if len(bn) else np.zeros((0, 5)),
-                t_nodes=tn, t_d0=X[tn[:, 1]] - X[tn[:, 0]] if len(tn) else np.zeros((0, 3)),
-                t_props=np.stack([tr.E * tr.A, tr.unstressed_length, tr.tension_only.astype(float)], axis=1)
-                if len(tn) else np.zeros((0, 3)),
-            )
-            for key, conn, name in (("ib", bn, "beam"), ("it", tn, "truss")):
-                ends = np.stack([np.arange(len(conn)) * 2, np.arange(len(conn)) * 2 + 1], axis=1).reshape(-1)
-                nodes_of_end = conn.reshape(-1)
-                o = np.argsort(nodes_of_end, kind="stable")
-                ptr = np.zeros(N + 1, np.int64)
-                np.add.at(ptr, nodes_of_end + 1, 1)
-                plan[key + "_ptr"] = np.cumsum(ptr)
-                plan[key] = ends[o]
-        else:
-            T0 = dm.transformation(st0)
-            K = system.initial_tangent(st0, self.geometry, f_ext=self.f_dead)
-            ev = system.evaluate(st0, tangent=False)
-            P = sp.csr_matrix((np.ones(dm.n_free), (dm.free_full, np.arange(dm.n_free))), shape=(6 * N, dm.n_free))
-            Kn = sp.bsr_matrix((P @ K @ P.T).tocsr(), blocksize=(6, 6))
-            Kn.sort_indices()
-            plan.update(kb_ptr=Kn.indptr.astype(np.int64), kb_col=Kn.indices.astype(np.int64),
-                        kb_val=np.ascontiguousarray(Kn.data), f0=(P @ (T0.T @ ev.f_int)).reshape(N, 6),
-                        fdead=(P @ (T0.T @ self.f_dead)).reshape(N, 6))
-            plan["K_red"], plan["T0"] = K, T0
-        return plan
-
     # --- stability -------------------------------------------------------------------------------
     def stability(self, method: str = "gershgorin") -> StabilityBound:
         """Bound of omega_max and the per-case damped time-step limits (explicit_stability): Gershgorin on the
@@ -488,8 +391,8 @@ class ExplicitSolver:
             return stability_bound(self.system, self.alpha, self.beta, N_truss, damping_model=self.damping_model,
                                    cutoff=self.cutoff)
         if self._stability is None:
-            if "K_red" in self.plan:
-                K = self.plan["K_red"]
+            if self.plan.constant is not None:
+                K = self.plan.constant.K_red
             else:
                 K = self.system.initial_tangent(self.initial, self.geometry, f_ext=self.f_dead)
             M = self.system.mass_matrix(self.initial)
@@ -577,7 +480,7 @@ class ExplicitSolver:
         if state.u.shape[0] != C:
             raise ValueError(f"state has {state.u.shape[0]} cases, the solver {C}")
         dm = self.system.dofs
-        free = p["free"]
+        free = p.free
         v = state.v * free[None, :, :3]
         w = state.omega * free[None, :, 3:]
         master = dm.master_of
@@ -590,7 +493,7 @@ class ExplicitSolver:
                 st = StructuralState(u[c], R[c])
                 dm.place_slaves(st)
             wb = w.copy()
-            body = p["kind"] == 0
+            body = p.kind == 0
             wb[:, body] = np.einsum("cnji,cnj->cni", R[:, body], w[:, body])  # Omega = R^T omega
             prog.u.from_numpy(lanes_from_cases(u, B, W))
             prog.R.from_numpy(lanes_from_cases(R.reshape(C, -1, 9), B, W))
@@ -598,21 +501,21 @@ class ExplicitSolver:
             prog.w.from_numpy(lanes_from_cases(wb, B, W))
         else:
             q = np.zeros((C, self.model.n_nodes, 6))
-            q[:, :, :3] = state.u - p["u0"][None]
-            q[:, :, 3:] = rotations.np_log_so3(state.R) - p["th0"][None]
+            q[:, :, :3] = state.u - p.u0[None]
+            q[:, :, 3:] = rotations.np_log_so3(state.R) - p.th0[None]
             qd = np.concatenate([v, w], axis=2)
             ms = master[slaves]
             q[:, slaves, 3:] = q[:, ms, 3:]  # slaves from masters, linearised: dq_s = dq_m + dtheta_m x r0
-            q[:, slaves, :3] = q[:, ms, :3] + np.cross(q[:, ms, 3:], p["r0"][slaves][None])
+            q[:, slaves, :3] = q[:, ms, :3] + np.cross(q[:, ms, 3:], p.r0[slaves][None])
             qd[:, slaves] = qd[:, ms]
             prog.q.from_numpy(lanes_from_cases(q, B, W))
             prog.qd.from_numpy(lanes_from_cases(qd, B, W))
             if prog.with_beta:
                 Kq = np.zeros_like(q)
-                K = p["kb_val"]
+                c = p.constant
                 for n in range(self.model.n_nodes):
-                    for k in range(p["kb_ptr"][n], p["kb_ptr"][n + 1]):
-                        Kq[:, n] += np.einsum("ij,cj->ci", K[k], q[:, p["kb_col"][k]])
+                    for k in range(c.kb_ptr[n], c.kb_ptr[n + 1]):
+                        Kq[:, n] += np.einsum("ij,cj->ci", c.kb_val[k], q[:, c.kb_col[k]])
                 prog.kq_prev.from_numpy(lanes_from_cases(Kq, B, W))
         self.state = state.copy()
         self._started = bool(state.started)
@@ -632,13 +535,13 @@ class ExplicitSolver:
             R = cases_from_lanes(prog.R.to_numpy(), C).reshape(C, N, 3, 3)
             v = cases_from_lanes(prog.v.to_numpy(), C)
             w = cases_from_lanes(prog.w.to_numpy(), C)
-            body = p["kind"] == 0
+            body = p.kind == 0
             w[:, body] = np.einsum("cnij,cnj->cni", R[:, body], w[:, body])
         else:
             q = cases_from_lanes(prog.q.to_numpy(), C)
             qd = cases_from_lanes(prog.qd.to_numpy(), C)
-            u = p["u0"][None] + q[:, :, :3]
-            R = rotations.np_exp_so3(p["th0"][None] + q[:, :, 3:])
+            u = p.u0[None] + q[:, :, :3]
+            R = rotations.np_exp_so3(p.th0[None] + q[:, :, 3:])
             v, w = qd[:, :, :3], qd[:, :, 3:]
         return ExplicitState(u, R, v, w, self._t, self._step, self._started)
 
@@ -677,9 +580,9 @@ class ExplicitSolver:
             prog.residual()
             r = cases_from_lanes(prog.fres.to_numpy(), 1)[0]
         else:
-            r = p["f0"] - p["fdead"]
-        r = r * p["free"]
-        r[p["kind"] == 2] = 0.0
+            r = p.constant.f0 - p.fdead
+        r = r * p.free
+        r[p.kind == SLAVE] = 0.0
         scale = max(float(np.abs(self.f_dead).max()), 1e-300)
         if not self.geometry.constant_stiffness:
             fi = self.system.evaluate(self.initial, tangent=False).f_int

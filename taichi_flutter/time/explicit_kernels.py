@@ -45,6 +45,7 @@ from ..fem.beam import (
 )
 from ..fem.geometry import Geometry
 from ..fem.truss import g_truss_force
+from .explicit_plan import ExplicitPlan
 
 PAD = 512
 """Iterations of the padded outer loop per case block (the CPU backend's parallel chunk size)."""
@@ -150,11 +151,11 @@ def g_select3(k, th):
 class ExplicitProgram:
     """Fields and kernels of one solver instance (see the module docstring).
 
-    Built by :class:`taichi_flutter.time.explicit.ExplicitSolver` from a plan (NumPy arrays, see
-    ``ExplicitSolver._plan``); not meant to be used directly.
+    Built by :class:`taichi_flutter.time.explicit.ExplicitSolver` from its
+    :class:`~taichi_flutter.time.explicit_plan.ExplicitPlan`; not meant to be used directly.
     """
 
-    def __init__(self, plan: dict, n_blocks: int, lanes: int, geometry: str, with_beta: bool, plugins,
+    def __init__(self, plan: ExplicitPlan, n_blocks: int, lanes: int, geometry: str, with_beta: bool, plugins,
                  recorders, assembly: str = "gather", bound: float = 1e3, omega_bound: float = 1e4,
                  lowpass: bool = False, layout: str = "blocks", n_threads: int = 1):
         self.plan = plan
@@ -175,9 +176,9 @@ class ExplicitProgram:
         self.assembly = assembly
         self.bound = float(bound)
         self.omega_bound = float(omega_bound)
-        self.N = int(plan["N"])
-        self.E = int(len(plan["b_nodes"])) if "b_nodes" in plan else 0
-        self.T = int(len(plan["t_nodes"])) if "t_nodes" in plan else 0
+        self.N = int(plan.N)
+        self.E = int(len(plan.corotational.b_nodes)) if plan.corotational is not None else 0
+        self.T = int(len(plan.corotational.t_nodes)) if plan.corotational is not None else 0
         self._fb = ti.FieldsBuilder()
         self.bytes = {}
         self._make_fields()
@@ -202,12 +203,13 @@ class ExplicitProgram:
 
     def _make_fields(self):
         p, B, N, E, T = self.plan, self.B, self.N, self.E, self.T
+        c = p.constant if self.linear else p.corotational
         i32 = ti.i32
         # node data
         self.kind = self._scalar("kind", (N,), i32)
         self.minv = self._scalar("minv", (N, 6, 6))
         self.sl_ptr = self._scalar("sl_ptr", (N + 1,), i32)
-        self.sl_idx = self._scalar("sl_idx", (max(len(p["sl_idx"]), 1),), i32)
+        self.sl_idx = self._scalar("sl_idx", (max(len(p.sl_idx), 1),), i32)
         self.r0 = self._scalar("r0", (N, 3))
         self.fdead = self._scalar("fdead", (N, 6))
         self.fcorr = self._scalar("fcorr", (N, 6))
@@ -226,7 +228,7 @@ class ExplicitProgram:
         self.done = self._scalar("done", (1,), i32)
         if self.linear:
             self.kb_ptr = self._scalar("kb_ptr", (N + 1,), i32)
-            nnzb = max(len(p["kb_col"]), 1)
+            nnzb = max(len(c.kb_col), 1)
             self.kb_col = self._scalar("kb_col", (nnzb,), i32)
             self.kb_val = self._scalar("kb_val", (nnzb, 6, 6))
             self.f0 = self._scalar("f0", (N, 6))
@@ -249,9 +251,9 @@ class ExplicitProgram:
             self.t_d0 = self._scalar("t_d0", (T, 3))
             self.t_props = self._scalar("t_props", (T, 3))
             self.ib_ptr = self._scalar("ib_ptr", (N + 1,), i32)
-            self.ib = self._scalar("ib", (max(len(p["ib"]), 1),), i32)
+            self.ib = self._scalar("ib", (max(len(c.ib), 1),), i32)
             self.it_ptr = self._scalar("it_ptr", (N + 1,), i32)
-            self.it = self._scalar("it", (max(len(p["it"]), 1),), i32)
+            self.it = self._scalar("it", (max(len(c.it), 1),), i32)
             self.u = self._lanes("u", (B, N, 3))
             self.R = self._lanes("R", (B, N, 9))
             self.v = self._lanes("v", (B, N, 3))
@@ -278,45 +280,46 @@ class ExplicitProgram:
 
     def _fill(self):
         p = self.plan
+        c = p.constant if self.linear else p.corotational
         put = lambda f, a, dt=np.float64: f.from_numpy(np.ascontiguousarray(a, dtype=dt))  # noqa: E731
         pad = lambda a, n: np.concatenate([a, np.zeros((n - len(a),) + a.shape[1:], a.dtype)]) if len(a) < n else a  # noqa: E731,E501
-        put(self.kind, p["kind"], np.int32)
-        put(self.minv, p["minv"])
-        put(self.sl_ptr, p["sl_ptr"], np.int32)
-        put(self.sl_idx, pad(np.asarray(p["sl_idx"], np.int32), 1), np.int32)
-        put(self.r0, p["r0"])
-        put(self.fdead, p["fdead"])
+        put(self.kind, p.kind, np.int32)
+        put(self.minv, p.minv)
+        put(self.sl_ptr, p.sl_ptr, np.int32)
+        put(self.sl_idx, pad(np.asarray(p.sl_idx, np.int32), 1), np.int32)
+        put(self.r0, p.r0)
+        put(self.fdead, p.fdead)
         put(self.fcorr, np.zeros((self.N, 6)))
-        put(self.u0, p["u0"])
-        put(self.th0, p["th0"])
-        put(self.R0, p["R0"].reshape(self.N, 9))
+        put(self.u0, p.u0)
+        put(self.th0, p.th0)
+        put(self.R0, p.R0.reshape(self.N, 9))
         self.alive.from_numpy(np.ones((self.B, self.W)))
         self.fail_step.from_numpy(-np.ones((self.B, self.W), np.int32))
         self.fail_node.from_numpy(-np.ones((self.B, self.W), np.int32))
         self.fail_cand.from_numpy(np.full((self.B, self.W), NO_FAILURE, np.int32))
         self.kappa.from_numpy(np.ones((self.B, self.W)))
         if self.linear:
-            put(self.kb_ptr, p["kb_ptr"], np.int32)
-            put(self.kb_col, pad(np.asarray(p["kb_col"], np.int32), 1), np.int32)
-            put(self.kb_val, pad(np.asarray(p["kb_val"]), 1))
-            put(self.f0, p["f0"])
+            put(self.kb_ptr, c.kb_ptr, np.int32)
+            put(self.kb_col, pad(np.asarray(c.kb_col, np.int32), 1), np.int32)
+            put(self.kb_val, pad(np.asarray(c.kb_val), 1))
+            put(self.f0, c.f0)
         else:
-            put(self.jb, p["jb"])
-            put(self.mc, p["mc"])
-            put(self.spring, p["spring"])
-            put(self.has_spring, (p["spring"] != 0).any(axis=1), np.int32)
+            put(self.jb, p.jb)
+            put(self.mc, p.mc)
+            put(self.spring, p.spring)
+            put(self.has_spring, (p.spring != 0).any(axis=1), np.int32)
             E1, T1 = max(self.E, 1), max(self.T, 1)
-            put(self.b_nodes, pad(p["b_nodes"].astype(np.int32), E1), np.int32)
-            put(self.b_d0, pad(p["b_d0"], E1))
-            put(self.b_frame, pad(p["b_frame"].reshape(-1, 9), E1))
-            put(self.b_props, pad(p["b_props"], E1))
-            put(self.t_nodes, pad(p["t_nodes"].astype(np.int32), T1), np.int32)
-            put(self.t_d0, pad(p["t_d0"], T1))
-            put(self.t_props, pad(p["t_props"], T1))
-            put(self.ib_ptr, p["ib_ptr"], np.int32)
-            put(self.ib, pad(np.asarray(p["ib"], np.int32), 1), np.int32)
-            put(self.it_ptr, p["it_ptr"], np.int32)
-            put(self.it, pad(np.asarray(p["it"], np.int32), 1), np.int32)
+            put(self.b_nodes, pad(c.b_nodes.astype(np.int32), E1), np.int32)
+            put(self.b_d0, pad(c.b_d0, E1))
+            put(self.b_frame, pad(c.b_frame.reshape(-1, 9), E1))
+            put(self.b_props, pad(c.b_props, E1))
+            put(self.t_nodes, pad(c.t_nodes.astype(np.int32), T1), np.int32)
+            put(self.t_d0, pad(c.t_d0, T1))
+            put(self.t_props, pad(c.t_props, T1))
+            put(self.ib_ptr, c.ib_ptr, np.int32)
+            put(self.ib, pad(np.asarray(c.ib, np.int32), 1), np.int32)
+            put(self.it_ptr, c.it_ptr, np.int32)
+            put(self.it, pad(np.asarray(c.it, np.int32), 1), np.int32)
         hp = np.zeros(self.N, np.int32)
         for pl in self.plugins:
             hp[np.asarray(pl.nodes)] = 1

@@ -68,8 +68,9 @@ class NodalForcePlugin:
     def initialise(self):
         pass
 
-    def validate(self, plan: dict):
-        """Called by the solver with its plan (``minv`` (N, 6, 6) inverse nodal masses, ...) before the run:
+    def validate(self, plan):
+        """Called by the solver with its :class:`~taichi_flutter.time.explicit_plan.ExplicitPlan` (``minv``
+        (N, 6, 6) inverse nodal masses, ...) before the run:
         raise ValueError if the plug-in cannot run stably on this model (default: nothing to check)."""
 
     def get_state(self) -> dict:

@@ -137,8 +137,8 @@ class SelfExcitedForces(NodalForcePlugin):
         g1 = (np.arange(L) == L - 1).astype(float)
         return self.td.matrices(k, g1, np.ones(L), self.B, self.rho)[0]
 
-    def validate(self, plan: dict):
-        minv = np.asarray(plan["minv"])
+    def validate(self, plan):
+        minv = np.asarray(plan.minv)
         Ma = self.level_added_mass()
         dofs = (_DH, _DP, _DA)
         signs = np.array([_SH, _SP, _SA])

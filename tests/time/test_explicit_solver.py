@@ -248,7 +248,7 @@ def test_linear_energy_is_conserved():
     st.v[0, -1, 1] = 0.01
     st.u[0] += 0.01 * modes.shapes[0][:, :3]
     dt = solver.resolve_dt("auto")
-    K = solver.plan["K_red"]
+    K = solver.plan.constant.K_red
     M = system.mass_matrix(StructuralState.reference(model.n_nodes))
     dm = system.dofs
 
