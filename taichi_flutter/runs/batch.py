@@ -1,8 +1,8 @@
 """A :class:`~taichi_flutter.runs.spec.RunSpec` resolved against its model (:func:`prepare`): the structural
 system, the initial state, the modes behind the perturbations and damping ratios, each case's Rayleigh
 coefficients and perturbation, the RF model. Both drivers start from a :class:`Batch`; nothing here
-compiles a kernel. The one rule each for the stiffness of the stability bound (:func:`stability_stiffness`)
-and the state bounds (:func:`state_bounds`) lives here too."""
+compiles a kernel. The stability bound of a batch (:func:`stability_of`) and the one rule for the state
+bounds (:func:`state_bounds`) live here too."""
 
 from __future__ import annotations
 
@@ -99,14 +99,6 @@ def state_bounds(model) -> tuple[float, float]:
     return 10.0 * max(extent, 1.0), OMEGA_BOUND
 
 
-def stability_stiffness(system, state, geometry: str, f_dead):
-    """The stiffness of the explicit stability bound: the material stiffness for ``linear``, the tangent at
-    the initial state (with the dead load's geometric stiffness) otherwise."""
-    if geometry == "linear":
-        return system.tangent(state, "linear")
-    return system.tangent(state, geometry, f_ext=f_dead)
-
-
 def n_steps_of(spec, dt: float) -> int:
     """Steps of the batch at time step ``dt``: round(duration / dt), at least one (UserError)."""
     n = int(round(spec.duration / dt))
@@ -121,11 +113,12 @@ def stability_of(system, state, geometry: str, f_dead, alpha, beta, damping_mode
     with Rayleigh coefficients ``alpha``, ``beta`` (C,) about ``state``: ``dt_auto``, ``dt_limit``, ...
     ``damping_model``: the solver's (None: its default) and ``frequencies``: the two Rayleigh frequencies
     (rad/s) the solver is given, which decide how much ``beta K`` shrinks the step
-    (:func:`taichi_flutter.fem.damping.kernel_damping`, as the solver applies it)."""
+    (:func:`taichi_flutter.fem.damping.kernel_damping`, as the solver applies it). The stiffness is the
+    geometry's initial tangent (:meth:`StructuralSystem.initial_tangent`)."""
     from taichi_flutter.fem.damping import DEFAULT_DAMPING_MODEL, kernel_damping
     from taichi_flutter.time.explicit_stability import stability_bound
 
-    K = stability_stiffness(system, state, geometry, f_dead)
+    K = system.initial_tangent(state, geometry, f_ext=f_dead)
     kd = kernel_damping(alpha, beta, damping_model or DEFAULT_DAMPING_MODEL, frequencies=frequencies)
     return stability_bound(system, kd.alpha, kd.beta, K=K, M=system.mass_matrix(state), damping_model=kd.model,
                            cutoff=kd.cutoff)
