@@ -9,7 +9,10 @@ post-flutter amplitude grows. This module gives
 * :func:`stft_amplitude` -- one-sided *amplitude* spectrogram: a sinusoid ``a cos(2 pi f t)`` reads ``a``
   at its frequency (a constant reads its value at 0 Hz), so harmonic levels can be read off in the units
   of the signal (m, rad);
-* :func:`harmonic_tracks` -- amplitude of each harmonic ``i f0`` against time, from a spectrogram.
+* :func:`harmonic_tracks` -- amplitude of each harmonic ``i f0`` against time, from a spectrogram;
+* :func:`morlet_scalogram` -- amplitude-scaled continuous wavelet transform (analytic Morlet, by FFT) on a
+  log-spaced frequency grid: the same relative resolution at every harmonic (the paper's Figs. 34-35);
+* :func:`scalogram_ridges` -- frequency and amplitude of each harmonic's ridge against time.
 
 Choices (see ``docs/analysis.md``): Hann window of ``cycles = 12`` fundamental periods (8-20 is the usual
 range; 12 resolves harmonics by 12 bins = 6 main-lobe half-widths and keeps 12 cycles of time
@@ -39,6 +42,9 @@ __all__ = [
     "harmonic_tracks",
     "Spectrogram",
     "parabolic_peak",
+    "Scalogram",
+    "morlet_scalogram",
+    "scalogram_ridges",
 ]
 
 
@@ -284,3 +290,109 @@ def harmonic_tracks(spec: Spectrogram, f0: float | None = None, orders=(1, 2, 3,
         amps.append(val)
         freqs.append((k + p) * df)
     return np.stack(amps), np.stack(freqs)
+
+
+@dataclass
+class Scalogram:
+    """Amplitude scalogram (:func:`morlet_scalogram`).
+
+    Attributes
+    ----------
+    f : ndarray (n_freq,)
+        Centre frequencies (Hz), log-spaced.
+    t : ndarray (n_t,)
+        Sample times (s, from the first sample).
+    amplitude : ndarray (..., n_freq, n_t)
+        ``a cos(2 pi f t + phi)`` reads ``a`` at ``f``.
+    valid : ndarray (n_freq, n_t) bool
+        Outside the cone of influence: farther than ``edge_sigmas`` time widths from either end of the record.
+    params : dict
+        ``w0``, ``sigma_t`` (n_freq,) (s), ``sigma_f`` (n_freq,) (Hz), ``edge_sigmas``, ``fs``.
+    """
+
+    f: np.ndarray
+    t: np.ndarray
+    amplitude: np.ndarray
+    valid: np.ndarray
+    params: dict
+
+
+def morlet_scalogram(x, fs: float, freqs, *, w0: float = 12.0, edge_sigmas: float = 4.0, axis: int = -1) -> Scalogram:
+    """Continuous wavelet transform with the analytic Morlet wavelet, scaled to sinusoid amplitude.
+
+    At centre frequency ``fc`` the filter is, in the frequency domain, ``2 exp(-(f - fc)^2 / (2 sigma_f^2))``
+    for ``f > 0`` and 0 otherwise, ``sigma_f = fc / w0`` (``w0``: the wavelet's nondimensional frequency, the
+    centre frequency over its bandwidth); in time a Gaussian envelope of standard deviation
+    ``sigma_t = 1 / (2 pi sigma_f)`` (``w0 / (2 pi)`` cycles). ``|W|`` of ``a cos(2 pi fc t)`` is then ``a``
+    (the analytic signal's modulus), so harmonic levels read in the units of the signal. The record is
+    zero-padded to twice its length (no wrap-around); times within ``edge_sigmas sigma_t`` of an end are
+    outside the cone of influence (``valid`` False: the padding lowers the amplitude there).
+
+    Parameters
+    ----------
+    x : array_like
+        History, time along ``axis``.
+    fs : float
+        Sampling frequency (Hz).
+    freqs : array_like
+        Centre frequencies (Hz), positive, below Nyquist; log-spaced for :func:`scalogram_ridges`.
+    w0 : float
+        Nondimensional frequency (default 12: harmonics i f0 and (i+1) f0 lie more than 6 bandwidths apart
+        for i <= 5, and sigma_t is ~2 cycles of f0 at f0).
+    edge_sigmas : float
+        Cone of influence in time widths (default 4: the leakage of a tone cut off by the record's end,
+        ~exp(-edge_sigmas^2 / 2) = 3e-4 of it, stays below the weak harmonics).
+    axis : int
+        Time axis; the output puts (frequency, time) last.
+    """
+    x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
+    freqs = np.asarray(freqs, dtype=float)
+    if not (fs > 0 and w0 > 0):
+        raise ValueError(f"fs and w0 must be positive, got {fs!r}, {w0!r}")
+    if freqs.ndim != 1 or freqs.size == 0 or not np.all(freqs > 0) or np.any(freqs >= fs / 2):
+        raise ValueError(f"centre frequencies must be positive and below Nyquist {fs / 2} Hz")
+    n = x.shape[-1]
+    nfft = _next_pow2(2 * n)
+    X = np.fft.fft(x, n=nfft, axis=-1)
+    f = np.fft.fftfreq(nfft, 1.0 / fs)
+    sigma_f = freqs / w0
+    G = np.where(f[None, :] > 0, 2.0 * np.exp(-0.5 * ((f[None, :] - freqs[:, None]) / sigma_f[:, None]) ** 2), 0.0)
+    W = np.fft.ifft(X[..., None, :] * G, axis=-1)[..., :n]
+    t = np.arange(n) / fs
+    sigma_t = 1.0 / (2.0 * np.pi * sigma_f)
+    edge = edge_sigmas * sigma_t[:, None]
+    valid = (t[None, :] >= edge) & (t[None, :] <= t[-1] - edge)
+    return Scalogram(f=freqs, t=t, amplitude=np.abs(W), valid=valid,
+                     params={"w0": float(w0), "sigma_t": sigma_t, "sigma_f": sigma_f, "edge_sigmas": float(edge_sigmas),
+                             "fs": float(fs)})
+
+
+def scalogram_ridges(sc: Scalogram, f0: float, orders=(1, 2, 3), *, half_width: float = 0.25):
+    """Ridge of each harmonic ``i f0`` of a scalogram against time: the largest amplitude within
+    ``(i -+ half_width) f0``, refined by a parabola through the log-amplitudes of the three grid points
+    around it in log-frequency (a tone's Morlet response ``exp(-w0^2 (f / fc - 1)^2 / 2)`` is nearly
+    Gaussian in ``ln fc``, so the refinement is close to exact on a log grid).
+
+    Returns
+    -------
+    frequency, amplitude : ndarray (n_orders, ..., n_t)
+        Ridge frequency (Hz) and amplitude (signal units); NaN outside the cone of influence.
+    """
+    lf, a = np.log(sc.f), sc.amplitude
+    if sc.f.size < 3 or not np.allclose(np.diff(lf), lf[1] - lf[0], rtol=1e-6):
+        raise ValueError("scalogram_ridges needs at least 3 log-spaced centre frequencies")
+    du = lf[1] - lf[0]
+    freqs, amps = [], []
+    for i in orders:
+        band = np.flatnonzero(np.abs(sc.f - i * f0) <= half_width * f0)
+        if band.size < 3 or band[0] == 0 or band[-1] == sc.f.size - 1:
+            raise ValueError(f"harmonic {i} x {f0} Hz +- {half_width} f0 is not inside the scalogram's "
+                             f"{sc.f[0]:.4g}-{sc.f[-1]:.4g} Hz")
+        k = band[0] + np.argmax(a[..., band, :], axis=-2)
+        take = lambda j: np.take_along_axis(a, j[..., None, :], axis=-2)[..., 0, :]  # noqa: E731
+        with np.errstate(divide="ignore"):
+            p, v = parabolic_peak(*(np.log(take(k + d)) for d in (-1, 0, 1)))
+        ok = np.take_along_axis(np.broadcast_to(sc.valid, a.shape), k[..., None, :], axis=-2)[..., 0, :]
+        freqs.append(np.where(ok, np.exp(lf[0] + (k + p) * du), np.nan))
+        amps.append(np.where(ok, np.exp(v), np.nan))
+    return np.stack(freqs), np.stack(amps)

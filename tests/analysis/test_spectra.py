@@ -104,3 +104,59 @@ def test_stft_layout_and_errors():
     np.testing.assert_allclose(spec.amplitude[1], 2 * spec.amplitude[0], rtol=1e-12)
     with pytest.raises(ValueError, match="shorter than one STFT window"):
         stft_amplitude(x[:100], FS, F0, axis=0)
+
+
+def test_morlet_scalogram_two_tones_read_their_frequencies_and_amplitudes():
+    """1 f0 + 2 f0 + 3 f0 at 1, 0.01, 0.07 (and a mean): each ridge reads its tone's frequency within 2 % of
+    the frequency resolution sigma_f = i f0 / w0 and its amplitude within 0.3 %. Why these sizes: the
+    log-parabola refinement on a 0.9 % grid is near exact for the near-Gaussian response, the steady-state
+    leakage of the strongest tone into the next harmonic, exp(-w0^2 / 8) = 1.5e-8, is negligible, and what
+    is left is the 1 f0 tone's leakage from the record's ends at the cone of influence, ~exp(-4^2 / 2) =
+    3e-4 of 1 against the 0.01 of 2 f0 (3 %: measured 1.3 % of sigma_f and 0.1 % in amplitude there)."""
+    from taichi_flutter.analysis.spectra import morlet_scalogram, scalogram_ridges
+
+    t = np.arange(0, 400, 1 / FS)
+    x = two_harmonics(t) + 0.01 * np.cos(2 * np.pi * 2 * F0 * t)
+    sc = morlet_scalogram(x, FS, np.geomspace(0.5 * F0, 4 * F0, 240))
+    f, a = scalogram_ridges(sc, F0, (1, 2, 3))
+    for k, (order, amp) in enumerate(((1, 1.0), (2, 0.01), (3, 0.07))):
+        inside = np.isfinite(f[k])
+        assert inside.mean() > 0.8  # the cone of influence leaves most of a 400 s record
+        assert np.max(np.abs(f[k][inside] - order * F0)) < 0.02 * order * F0 / sc.params["w0"]
+        np.testing.assert_allclose(a[k][inside], amp, rtol=3e-3)
+
+
+def test_morlet_scalogram_chirp_ridge_follows_instantaneous_frequency():
+    """Linear chirp 0.15 -> 0.45 Hz over 400 s (scipy.signal.chirp): the ridge lies within 5 % of the
+    frequency resolution sigma_f = f / w0 of the instantaneous frequency f(t) = f_a + k t (the Morlet
+    window's width changes with frequency, which biases a chirp's ridge by a few % of sigma_f; 2.2 % here),
+    and its amplitude is the Gaussian-window closed form (1 + (2 pi k sigma_t^2)^2)^(-1/4) (sigma_t =
+    1 / (2 pi sigma_f) at the ridge; the window is fixed over a frame only to first order: 1 %)."""
+    from taichi_flutter.analysis.spectra import morlet_scalogram, scalogram_ridges
+
+    t = np.arange(0, 400, 1 / FS)
+    k_rate = (0.45 - 0.15) / 400
+    x = chirp(t, f0=0.15, t1=400, f1=0.45, method="linear")
+    sc = morlet_scalogram(x, FS, np.geomspace(0.08, 0.7, 300))
+    f, a = scalogram_ridges(sc, 0.3, (1,), half_width=0.6)
+    inside = np.isfinite(f[0])
+    assert inside.mean() > 0.8
+    fi = 0.15 + k_rate * t[inside]
+    sigma_f = fi / sc.params["w0"]
+    assert np.max(np.abs(f[0][inside] - fi) / sigma_f) < 0.05
+    sigma_t = 1 / (2 * np.pi * sigma_f)
+    np.testing.assert_allclose(a[0][inside], (1 + (2 * np.pi * k_rate * sigma_t**2) ** 2) ** -0.25, rtol=0.01)
+
+
+def test_morlet_scalogram_errors():
+    from taichi_flutter.analysis.spectra import morlet_scalogram, scalogram_ridges
+
+    x = np.zeros(1000)
+    with pytest.raises(ValueError, match="Nyquist"):
+        morlet_scalogram(x, FS, [0.1, FS])
+    sc = morlet_scalogram(x, FS, np.linspace(0.1, 1.0, 20))  # linear grid: no log-parabola refinement
+    with pytest.raises(ValueError, match="log-spaced"):
+        scalogram_ridges(sc, 0.3)
+    sc = morlet_scalogram(x, FS, np.geomspace(0.1, 0.5, 20))
+    with pytest.raises(ValueError, match="harmonic 3"):
+        scalogram_ridges(sc, 0.3, (1, 3))
