@@ -127,7 +127,7 @@ def initial_state(batch: Batch, solver):
 
 def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress: bool = True,
                  t_wall0: float | None = None, start=None, on_progress=None, attrs: dict | None = None,
-                 guard=None) -> DriverResult:
+                 guard=None, extra_plugins: tuple = ()) -> DriverResult:
     """Integrate ``batch`` and write its results file ``out`` (atomically); checkpoints to
     :func:`checkpoint_path` when the spec asks for them.
 
@@ -140,13 +140,16 @@ def run_explicit(batch: Batch, out, *, resume: bool = False, log=None, progress:
     guard : the :class:`~taichi_flutter.io.output_guard.RunGuard` of the command that writes ``out`` (default:
         one of ``out`` alone, held for the run): stale ``.tmp`` files removed, the recorder histories checked
         against memory and disk before compiling, the writes guarded, the time reached and the last checkpoint
-        kept for the interruption message"""
+        kept for the interruption message
+    extra_plugins : nodal-force plugins applied after the spec's self-excited forces (e.g. a per-case
+        :func:`~taichi_flutter.time.static_wind.static_wind_load`); not part of the spec, so a results file
+        or checkpoint does not record them: the caller keeps track of what it added"""
     from taichi_flutter.io.output_guard import guarded
 
     t_wall0 = time.perf_counter() if t_wall0 is None else t_wall0
     with guarded(guard, out) as guard:
         return _run_explicit(batch, out, resume=resume, log=log, progress=progress, t_wall0=t_wall0,
-                             hooks=_Hooks(start, on_progress, dict(attrs or {}), guard))
+                             hooks=_Hooks(start, on_progress, dict(attrs or {}), guard, tuple(extra_plugins)))
 
 
 def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -> DriverResult:
@@ -171,7 +174,7 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
     recorders = [make_recorder(s, model, dt, system.dofs.master_of, spec.where_recorder(s, k))
                  for k, s in enumerate(specs)]
     check_history_fits(guard, recorders, C, n_steps, out, spec)
-    plugins = [_wind_plugin(batch)] if spec.wind is not None else []
+    plugins = ([_wind_plugin(batch)] if spec.wind is not None else []) + list(hooks.extra_plugins)
     config = {
         "model_sha256": spec.model_sha256, "geometry": spec.geometry, "dt": dt, "n_cases": C,
         "load_case": batch.load_case, "alpha": alpha.tolist(), "beta": beta.tolist(),
@@ -221,6 +224,7 @@ class _Hooks:
     on_progress: object
     attrs: dict
     guard: object
+    extra_plugins: tuple = ()
 
 
 def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, ckpt_path, prev, ckpt, wall_before,
