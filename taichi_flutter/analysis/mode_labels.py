@@ -66,6 +66,24 @@ def _masses(model):
     return lm.translational, lm.rotational
 
 
+def _deck_masses(model, mt, mr, deck):
+    """(vertical mass, polar inertia about x) per deck node, with the masses of its rigid-link slaves (hanger
+    anchor points) condensed onto it: a slave mass m at offset (dy, dz) adds m to the first and
+    m (dy^2 + dz^2) to the second (a deck whose mass sits at the anchor points, ``deck.polar_mass_at =
+    "anchors"``, is classified as the same deck with its mass on the spine)."""
+    m_d, I_d = mt[deck, 2].copy(), mr[deck, 0, 0].copy()
+    pos = {int(n): k for k, n in enumerate(deck)}
+    rl = model.rigid_links
+    for master, slave in zip(np.asarray(rl.master), np.asarray(rl.slave)):
+        k = pos.get(int(master))
+        if k is None:
+            continue
+        dy, dz = model.coords[slave, 1:] - model.coords[master, 1:]
+        m_d[k] += mt[slave, 2]
+        I_d[k] += mt[slave, 2] * (dy**2 + dz**2) + mr[slave, 0, 0]
+    return m_d, I_d
+
+
 def classify_modes(model, modal_result, deck_group: str = "deck") -> list[ModeClass]:
     """Classify every mode of ``modal_result`` (a :class:`~taichi_flutter.fem.modal.ModalResult`)."""
     shapes = np.asarray(modal_result.shapes)
@@ -81,8 +99,7 @@ def classify_modes(model, modal_result, deck_group: str = "deck") -> list[ModeCl
     cable_names = meta.get("cable_groups") or [g for g in model.groups if g.startswith("cable")]
     cable_nodes = np.unique(np.concatenate([np.asarray(model.groups[g]) for g in cable_names if g in model.groups]
                                            or [np.zeros(0, dtype=int)])).astype(int)
-    m_d = mt[deck, 2]
-    I_d = mr[deck, 0, 0]
+    m_d, I_d = _deck_masses(model, mt, mr, deck)
     out = []
     counters: dict = {}
     for k in range(n_modes):

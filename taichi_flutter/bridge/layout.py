@@ -265,9 +265,14 @@ def layout_to_model(layout: BridgeLayout, coords: np.ndarray, unstressed_length:
     extra = {}
     if g.rotary_inertia_per_length is not None:
         extra["rotary_inertia_per_length"] = g.rotary_inertia_per_length
+    m_girder, polar = g.mass_per_length + p.girder_secondary_dead_load, g.polar_mass_per_length
+    if p.polar_mass_at == "anchors":  # a part of the girder's mass moves to the anchor points (girder_masses_at_anchors)
+        from taichi_flutter.bridge.params import anchor_mass_fraction
+
+        extra.setdefault("rotary_inertia_per_length", m_girder * g.Iy / g.A)
+        m_girder, polar = (1.0 - anchor_mass_fraction(p)) * m_girder, 0.0
     b.section("girder", A=g.A, Iy=g.Iy, Iz=g.Iz, J=g.J, material="girder_steel",
-              mass_per_length=g.mass_per_length + p.girder_secondary_dead_load,
-              polar_mass_per_length=g.polar_mass_per_length, **extra)
+              mass_per_length=m_girder, polar_mass_per_length=polar, **extra)
     for name, sec, mat in (("tower_leg", p.leg, "tower_leg"), ("cross_beam", p.cross_beam, "tower_cross_beam")):
         extra = {} if sec.rotary_inertia_per_length is None else {"rotary_inertia_per_length": sec.rotary_inertia_per_length}
         b.section(name, A=sec.A, Iy=sec.Iy, Iz=sec.Iz, J=sec.J, material=mat, mass_per_length=sec.mass_per_length,
@@ -285,6 +290,9 @@ def layout_to_model(layout: BridgeLayout, coords: np.ndarray, unstressed_length:
         b.fix(n + 1, dofs)
     for n, spr in layout.springs.items():
         b.spring(n + 1, **spr)
+    if p.polar_mass_at == "anchors":
+        for n, mass, inertia in girder_masses_at_anchors(layout, coords):
+            b.mass(n + 1, mass, inertia)
     for gname, nodes in layout.groups.items():
         b.group(gname, [n + 1 for n in nodes])
     b.load_case("dead", gravity=1.0)
@@ -295,3 +303,32 @@ def layout_to_model(layout: BridgeLayout, coords: np.ndarray, unstressed_length:
                 for i in range(len(coords)) if np.any(initial_displacement[i] != 0)]
         b.data["initial_state"] = {"displacements": rows}
     return b.build(source=p.source)
+
+
+def girder_masses_at_anchors(layout: BridgeLayout, coords: np.ndarray) -> list:
+    """``deck.polar_mass_at = "anchors"``: the part ``phi`` (:func:`~taichi_flutter.bridge.params.anchor_mass_fraction`)
+    of the girder's mass that carries its polar inertia, lumped as ``fem.mass.lumped_mass`` lumps the spine's
+    (half of each girder element's mass at each end node), each hanger station's share at its anchor points
+    in the cables' load shares, as (node index, mass kg, (I_xx, I_yy, I_zz) kg m^2) rows. A spine node without
+    hangers (a bearing, a node inside a panel) keeps its share, with the polar inertia ``M sum_c share_c
+    (y_c^2 + anchor_offset_z^2)`` it would have had at anchors. With the spine section's ``(1 - phi) m`` and no
+    polar mass, the deck's total translational and polar mass are those of ``"spine"`` exactly."""
+    from taichi_flutter.bridge.params import anchor_mass_fraction
+
+    p = layout.params
+    m = anchor_mass_fraction(p) * (p.girder.mass_per_length + p.girder_secondary_dead_load)
+    lumped: dict = {}
+    for n1, n2, sec, _ in layout.beams:
+        if sec == "girder":
+            half = 0.5 * m * float(np.linalg.norm(coords[n2] - coords[n1]))
+            lumped[n1] = lumped.get(n1, 0.0) + half
+            lumped[n2] = lumped.get(n2, 0.0) + half
+    shares = [c.load_share for c in p.cables]
+    r2 = sum(s * (c.y**2 + p.anchor_offset_z**2) for s, c in zip(shares, p.cables))
+    rows, at_station = [], set()
+    for stn in layout.stations:
+        M = lumped.get(stn["spine"], 0.0)
+        at_station.add(stn["spine"])
+        rows += [(int(a), s * M, (0.0, 0.0, 0.0)) for a, s in zip(stn["anchors"], shares)]
+    rows += [(int(n), M, (M * r2, 0.0, 0.0)) for n, M in sorted(lumped.items()) if n not in at_station]
+    return rows

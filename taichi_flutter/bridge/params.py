@@ -90,6 +90,7 @@ class BridgeParams:
     cross_beam_elements: int
     anchorage_elevation: tuple
     form_finding: dict
+    polar_mass_at: str = "spine"  # "spine" | "anchors": where the girder's torsional mass sits (docs/bridge-builder.md)
     raw: dict = field(default_factory=dict, compare=False)
 
 
@@ -268,6 +269,7 @@ def _read_deck(top: _Table, spans: dict):
     s = dk.num("hanger_spacing", positive=True)
     e = dk.num("end_panel", s, positive=True)
     n_el = dk.integer("elements_per_panel", 1)
+    polar_at = dk.choice("polar_mass_at", ("spine", "anchors"), "spine")
     dk.done()
     if 2 * e >= L:
         dk.fail("end_panel", f"{e} m leaves no room for hangers in the {L} m main span")
@@ -280,7 +282,8 @@ def _read_deck(top: _Table, spans: dict):
     if abs(camber) > 0.05 * L:
         dk.fail("camber", f"{camber} m is not a plausible vertical curve for a {L} m span")
     return {"deck_elevation": z_deck, "camber": camber, "deck_width": width, "truss_depth": depth,
-            "anchor_offset_z": anchor_dz, "hanger_spacing": s, "end_panel": e, "elements_per_panel": n_el}, dk
+            "anchor_offset_z": anchor_dz, "hanger_spacing": s, "end_panel": e, "elements_per_panel": n_el,
+            "polar_mass_at": polar_at}, dk
 
 
 def _read_girder(top: _Table) -> dict:
@@ -479,3 +482,28 @@ def _check_geometry(p: BridgeParams):
     if abs(mom) > 1e-6 * max(abs(c.y) for c in p.cables):
         raise ModelError(src, "cables", f"load shares times y do not balance about the deck centreline (sum = "
                                         f"{mom:.4g} m): the dead load would twist the girder")
+    if p.polar_mass_at == "anchors":
+        phi = anchor_mass_fraction(p)
+        if not phi <= 1.0:
+            raise ModelError(src, "deck.polar_mass_at",
+                             f"'anchors': girder.polar_mass_per_length = {p.girder.polar_mass_per_length:.4g} kg m^2/m "
+                             f"needs {phi:.4g} x the girder's mass at the hanger anchor points (radius of gyration "
+                             f"{np.sqrt(p.girder.polar_mass_per_length / _girder_mass(p)):.3g} m beyond the anchors' "
+                             f"{np.sqrt(_anchor_r2(p)):.3g} m); use 'spine'")
+
+
+def _girder_mass(p: BridgeParams) -> float:
+    return p.girder.mass_per_length + p.girder_secondary_dead_load
+
+
+def _anchor_r2(p: BridgeParams) -> float:
+    """Load-share-weighted squared distance of the hanger anchor points from the spine (m^2)."""
+    return float(sum(c.load_share * (c.y**2 + p.anchor_offset_z**2) for c in p.cables))
+
+
+def anchor_mass_fraction(p: BridgeParams) -> float:
+    """``deck.polar_mass_at = "anchors"``: the fraction ``phi`` of the girder's mass per length m (``girder.
+    mass_per_length + secondary_dead_load``) that, lumped at the hanger anchor points in the cables' load
+    shares, gives the girder's polar mass: ``phi m sum_c share_c (y_c^2 + anchor_offset_z^2) =
+    girder.polar_mass_per_length`` (at most 1: the check of :func:`bridge_params_from_dict`)."""
+    return float(p.girder.polar_mass_per_length / (_girder_mass(p) * _anchor_r2(p)))

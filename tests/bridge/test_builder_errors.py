@@ -116,3 +116,12 @@ def test_cli_error_names_file(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert str(p) in err and "cables[0].sag_ratio" in err
+
+
+def test_polar_mass_at_choice_and_feasibility():
+    _err(lambda d: d["deck"].__setitem__("polar_mass_at", "edges"), "deck.polar_mass_at", "'spine', 'anchors'")
+    # small_suspension's girder polar mass needs a third of its mass at the anchor points; 4x as much cannot be had
+    def too_much(d):
+        d["deck"]["polar_mass_at"] = "anchors"
+        d["girder"]["polar_mass_per_length"] = 4 * BASE["girder"]["polar_mass_per_length"]
+    _err(too_much, "deck.polar_mass_at", "'anchors'", "use 'spine'")

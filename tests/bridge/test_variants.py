@@ -62,3 +62,73 @@ def test_no_hanger_group_is_a_user_error(small):
     bare = replace(small, groups={k: v for k, v in small.groups.items() if k != "hanger_anchors"})
     with pytest.raises(UserError, match="hanger_anchors"):
         hanger_elements(bare)
+
+
+def _build(params_path, at):
+    from dataclasses import replace
+
+    from taichi_flutter.bridge.builder import build_bridge
+    from taichi_flutter.bridge.params import load_bridge_params
+
+    return build_bridge(replace(load_bridge_params(params_path), polar_mass_at=at))[0]
+
+
+def test_polar_mass_at_anchors_keeps_the_deck_totals():
+    """``deck.polar_mass_at = "anchors"`` on small_suspension: the anchor points' nodal masses times their squared
+    distance from the spine, plus the polar inertia given to spine nodes without hangers, add up to
+    girder.polar_mass_per_length x the girder's length (closed form, round-off: 1e-12); the spine section keeps
+    (1 - phi) of the girder's mass and no polar mass; the lumped deck totals (spine + anchors, translational
+    and polar about the spine) are those of "spine" (1e-12)."""
+    from taichi_flutter.bridge.params import anchor_mass_fraction, load_bridge_params
+    from taichi_flutter.fem.mass import lumped_mass
+    from tests.helpers.paths import SMALL_PARAMS
+
+    p = load_bridge_params(SMALL_PARAMS)
+    spine, anchors = _build(SMALL_PARAMS, "spine"), _build(SMALL_PARAMS, "anchors")
+    phi = anchor_mass_fraction(p)
+    m = p.girder.mass_per_length + p.girder_secondary_dead_load
+    sec = anchors.sections["girder"]
+    assert sec.polar_mass_per_length == 0.0 and sec.mass_per_length == pytest.approx((1 - phi) * m, rel=1e-12)
+    deck, anc = np.asarray(anchors.groups["deck"]), np.asarray(anchors.groups["hanger_anchors"])
+    L_girder = float(np.sum(anchors.beam_lengths()[[s == anchors.section_list.index("girder")
+                                                    for s in anchors.beams.section]]))
+    r2 = anchors.coords[anc, 1] ** 2 + p.anchor_offset_z**2
+    polar = float(np.sum(anchors.nodal_mass[anc, 2] * r2) + np.sum(anchors.nodal_mass[deck, 3]))
+    assert polar == pytest.approx(p.girder.polar_mass_per_length * L_girder, rel=1e-12)
+
+    def totals(model):
+        lm = lumped_mass(model)
+        dz = model.coords[anc, 2] - model.coords[[_master(model, a) for a in anc], 2]
+        mass = lm.translational[deck, 2].sum() + lm.translational[anc, 2].sum()
+        pol = lm.rotational[deck, 0, 0].sum() + np.sum(lm.translational[anc, 2] * (model.coords[anc, 1] ** 2 + dz**2))
+        return mass, pol
+
+    np.testing.assert_allclose(totals(anchors), totals(spine), rtol=1e-12)
+
+
+def _master(model, slave):
+    rl = model.rigid_links
+    return int(rl.master[list(rl.slave).index(slave)])
+
+
+def test_polar_mass_at_anchors_keeps_the_paper_bridge_frequencies():
+    """paper_1650m: the polar mass carried by translational masses at the anchor points (phi = 0.994 of the girder's
+    mass there) instead of the spine leaves T-S-1 and V-S-1 where they are. Hand estimate: T-S-1's frequency is
+    sqrt(k_T / I_T) with I_T the deck's polar mass (the same both ways: previous test) plus the cables' lateral
+    share (unchanged), and a rigid arm's condensed inertia m (y^2 + dz^2) is exact, so the change is the
+    rotary inertia about the vertical axis (spine m I_z / A -> anchors m y^2) acting through T-S-1's small lateral
+    bending: below 1e-4 (measured 5e-6); V-S-1 sees the same mass at every station: 1e-4."""
+    from taichi_flutter.analysis.mode_labels import label_modes
+    from taichi_flutter.fem.modal import modal_analysis
+    from taichi_flutter.fem.system import StructuralSystem
+    from tests.helpers.paths import PAPER_PARAMS
+
+    f = {}
+    for at in ("spine", "anchors"):
+        model = _build(PAPER_PARAMS, at)
+        system = StructuralSystem(model)
+        res = modal_analysis(system, 30, f_ext=system.external_force("dead"))
+        labels = label_modes(model, res)
+        f[at] = {lab: res.frequency[labels.index(lab)] for lab in ("T-S-1", "V-S-1")}
+    for lab in ("T-S-1", "V-S-1"):
+        assert f["anchors"][lab] == pytest.approx(f["spine"][lab], rel=1e-4)
