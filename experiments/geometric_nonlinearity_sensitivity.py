@@ -1,0 +1,338 @@
+"""What makes large deformation matter: the large-deformation minus stress-stiffening (LD - SS) difference of
+the stable mid-span torsional amplitude, the mean mid-span uplift and the 2 f0 / 3 f0 components at 32-40
+m/s (xi = 0), as one modelling choice at a time is changed from the shipped paper_1650m model (issue 13).
+
+    python experiments/geometric_nonlinearity_sensitivity.py [--variants baseline,hangers_tc]
+        [--speeds 32:40:2] [--duration 200] [--out out/geometric_nonlinearity_sensitivity] [--quick]
+
+What it does
+------------
+For each variant (``VARIANTS``) it writes the variant's model into ``OUT/<variant>/model.toml`` and runs the
+study's own pipeline on it (:func:`taichi_flutter.study.runner.run_study`: the frequency-domain LCO first,
+then one explicit batch per geometry with every speed as a case, each speed started in the frequency-domain
+LCO's flutter-branch motion, as the paper study does; ``reuse``: a variant whose results files match is
+read back, not rerun). Then, per speed, the time-domain entries of
+:func:`taichi_flutter.study.postprocess.analyse_run` (stable amplitude over the last cycles, the settled
+flag and drift per cycle, A_inf and the attraction time, the mid-span mean and the harmonic components
+0..5 f0) of both geometries and their LD - SS differences.
+
+Variants (one choice changed at a time):
+
+* ``baseline`` -- the shipped model (hangers tension-only, polar mass on the spine, no static wind load);
+* ``hangers_tc`` -- every hanger tension-compression (:func:`taichi_flutter.bridge.variants.with_hanger_tension_only`):
+  a slack hanger pushes instead of going slack. Our LD growth above ~11 deg is hanger slackening
+  (docs/results.md); this variant tells whether the tension-only law is what drives LD away from SS;
+* ``static_wind_+3``, ``static_wind_-3`` -- a per-speed static wind load (:mod:`taichi_flutter.time.static_wind`,
+  added beside the self-excited forces through ``run_explicit(extra_plugins=...)``) at a +-3 deg mean angle of
+  attack: the shipped synthetic data have no static coefficients, so C_L = 2 pi a and C_M = pi/2 a (the RF
+  file's quasi-steady slopes, Eq. 37's constant-term limit) and C_D = 0 (no drag data); at 0 deg the load is
+  zero. Nose-up (+) lifts the deck and unloads the hangers, nose-down loads them;
+* ``polar_anchors`` -- the girder's polar mass carried by translational masses at the hanger anchor points
+  (bridge builder ``deck.polar_mass_at = "anchors"``, rebuilt from ``bridge.toml``; same total and polar mass,
+  same small-amplitude modes).
+
+Not here (see docs/results.md): the RF constant terms with/without the deck's mean angle (the RF has no
+constant term; its quasi-steady static part acts on the total twist, mean included, and taking the mean
+out needs a change inside the self-excited-force plug-in), and damping on the initial tangent (the kernel
+branch comes after them).
+
+Settling: every speed starts in its frequency-domain LCO, so the run only has to move from there to its
+own LCO; each row carries the settled flag (the last cycles' amplitudes within 1 %), the drift per cycle
+and A_inf with the record's coverage of the attraction time, and the markdown table marks unsettled rows.
+
+``--quick``: models/small_suspension, 95 and 105 m/s, 30 s (a smoke run for the tests, ~2-4 min per variant);
+its numbers are not the paper bridge's.
+
+Cost (paper_1650m, the default 5 speeds x 200 s, measured at load 5-7 on the 2-core machine): per variant
+~1 min frequency domain + 2 batches of ~2.7 min (6,500 case-steps/s), ~8 min; all five ~40 min. A
+variant whose results match is read back (its frequency domain still runs: ~1 min).
+
+Output (``--out``): ``geometric_nonlinearity_sensitivity.json`` and ``.md`` (the table),
+``geometric_nonlinearity_sensitivity.png``, and per variant its study directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "experiments"))
+
+import paper_study as ps  # noqa: E402
+
+NAME = "geometric_nonlinearity_sensitivity"
+SMALL_MODEL = ROOT / "models" / "small_suspension" / "model.toml"
+GEOMS = ("stress-stiffening", "large-deformation")
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    description: str
+    hangers_tension_only: bool = True
+    static_wind_angle_deg: float | None = None  # mean angle of attack of the static wind load (None: no load)
+    polar_mass_at: str = "spine"  # the bridge builder's deck.polar_mass_at
+
+
+VARIANTS = {
+    "baseline": Variant("baseline", "shipped model: hangers tension-only, no static wind load"),
+    "hangers_tc": Variant("hangers_tc", "hangers tension-compression", hangers_tension_only=False),
+    "static_wind_+3": Variant("static_wind_+3", "static wind load at a +3 deg (nose-up) mean angle: C_L = 2 pi a, "
+                              "C_M = pi/2 a (the data's quasi-steady slopes), C_D = 0", static_wind_angle_deg=3.0),
+    "static_wind_-3": Variant("static_wind_-3", "static wind load at a -3 deg (nose-down) mean angle",
+                              static_wind_angle_deg=-3.0),
+    "polar_anchors": Variant("polar_anchors", "girder polar mass as translational masses at the hanger anchor points "
+                             "(bridge builder deck.polar_mass_at = \"anchors\"; rebuilt from bridge.toml)",
+                             polar_mass_at="anchors"),
+}
+
+
+def variant_model(base_model_path: Path, variant: Variant, outdir: Path) -> Path:
+    """The variant's model file: the shipped one for the baseline, else written to ``outdir/model.toml`` (the
+    polar-mass variant rebuilt by the bridge builder from the ``bridge.toml`` beside the model)."""
+    from dataclasses import replace
+
+    from taichi_flutter.bridge.variants import with_hanger_tension_only
+    from taichi_flutter.model.toml_io import load_model, save_model
+
+    if variant.hangers_tension_only and variant.polar_mass_at == "spine":
+        return base_model_path
+    outdir.mkdir(parents=True, exist_ok=True)
+    path = outdir / "model.toml"
+    if variant.polar_mass_at != "spine":
+        from taichi_flutter.bridge.builder import build_bridge
+        from taichi_flutter.bridge.params import load_bridge_params
+
+        params = load_bridge_params(base_model_path.parent / "bridge.toml")
+        model = build_bridge(replace(params, polar_mass_at=variant.polar_mass_at))[0]
+    else:
+        model = load_model(base_model_path)
+    save_model(with_hanger_tension_only(model, variant.hangers_tension_only), path)
+    return path
+
+
+def run_variant(variant: Variant, model_path: Path, speeds, duration: float, outdir: Path, n_modes: int | None):
+    """The study (xi = 0, both geometries, LCO starts) of one variant in ``outdir`` (reused when it matches):
+    ({geometry: per-case entries of ``analyse_run``}, wall s)."""
+    from taichi_flutter.study.config import StudyConfig
+    from taichi_flutter.study.runner import run_study
+
+    kw = {} if n_modes is None else {"n_modes": n_modes}
+    config = StudyConfig(str(variant_model(model_path, variant, outdir)), str(ps.RF), np.asarray(speeds, float),
+                         dampings=(0.0,), duration=duration, start="lco", reuse=True, **kw)
+    t0 = time.perf_counter()
+    if variant.static_wind_angle_deg is not None:
+        entries = run_static_wind(config, variant.static_wind_angle_deg, outdir)
+        return entries, time.perf_counter() - t0
+    run_study(config, outdir, progress=False)
+    study = ps.load_or_run(outdir, any_study=True, log=lambda s: None)
+    return study.time_domain, time.perf_counter() - t0
+
+
+def run_static_wind(config, angle_deg: float, outdir: Path) -> dict:
+    """The study's batches (same frequency-domain LCO starts, same specs) with a per-speed static wind load
+    (:func:`taichi_flutter.time.static_wind.static_wind_load`) added to the self-excited forces:
+    C_L = dC_L/dalpha a, C_M = dC_M/dalpha a at the mean angle a (the RF file's quasi-steady slopes; the
+    shipped data have no static coefficients, so C_L = C_M = 0 at 0 deg), C_D = 0 (no drag data). The load is
+    applied at t = 0 on top of the LCO start (a step: the mean deformation it causes is part of the transient
+    the settling check sees). A results file is reused when ``static_wind.json`` beside it names the same
+    angle and the spec matches."""
+    import json
+
+    from taichi_flutter.commands._common import write_json
+    from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.runs.batch import prepare
+    from taichi_flutter.runs.explicit_driver import run_explicit
+    from taichi_flutter.study.frequency_cases import frequency_cases
+    from taichi_flutter.study.postprocess import analyse_run
+    from taichi_flutter.study.runner import load_rf, rf_file
+    from taichi_flutter.study.time_cases import batch_path, load_time_run, plan_batch
+    from taichi_flutter.time.static_wind import static_wind_load
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    model = load_model(config.model_path)
+    rf = load_rf(config.aero_path, lambda s: None)
+    dCL, dCM = rf.static_slopes()
+    if dCL is None or dCM is None:
+        raise SystemExit(f"{config.aero_path}: no quasi-steady slopes dCL_dalpha, dCM_dalpha in [meta]")
+    a = np.deg2rad(angle_deg)
+    coeffs = {"C_D": 0.0, "C_L": float(dCL * a), "C_M": float(dCM * a), "mean_angle_deg": float(angle_deg)}
+    rf_path = rf_file(config.aero_path, rf, outdir)
+    B = float(model.metadata["bridge"]["deck_width"])
+    fd = frequency_cases(model, rf, config, B)
+    marker = outdir / "static_wind.json"
+    same = marker.is_file() and json.loads(marker.read_text()) == coeffs
+    entries = {}
+    for geom in GEOMS:
+        plan = plan_batch(model, rf_path, config, geom, fd, 0.0, outdir)
+        path = batch_path(outdir, geom, 0.0)
+        run = load_time_run(path, model, config, geom, 0.0, spec=plan.spec) if same else None
+        if run is None:
+            batch = prepare(plan.spec)
+            load = static_wind_load(model, batch.speeds(), coeffs["C_D"], coeffs["C_L"], coeffs["C_M"], B,
+                                    rho=config.rho, reference_u=batch.initial.u)
+            print(f"  {geom}: static wind C_L = {coeffs['C_L']:.4f}, C_M = {coeffs['C_M']:.4f} at {angle_deg:g} deg",
+                  flush=True)
+            run_explicit(batch, path, progress=False, extra_plugins=(load,), log=print,
+                         attrs={"static_wind_json": json.dumps(coeffs)})
+            run = load_time_run(path, model, config, geom, 0.0, spec=plan.spec)
+        entries[geom] = analyse_run(run, config, rf)["cases"]
+    write_json(marker, coeffs)
+    return entries
+
+
+def _entry_numbers(e: dict) -> dict:
+    """The numbers of one case the table compares (None where the case does not oscillate)."""
+    if not e or not e.get("oscillating") or e.get("unstable"):
+        return {"oscillating": bool(e and e.get("oscillating")), "unstable": bool(e and e.get("unstable"))}
+    ah, hh = e.get("alpha_harmonics") or {}, e.get("h_harmonics") or {}
+    amp_a, amp_h = ah.get("amplitude"), hh.get("amplitude")
+    return {"oscillating": True, "unstable": False, "alpha_amplitude_deg": e["alpha_amplitude_deg"],
+            "alpha_amplitude_inf_deg": e.get("alpha_amplitude_inf_deg"), "attraction_time_s": e.get("attraction_time_s"),
+            "extrapolation_covered": e.get("extrapolation_covered"), "settled": bool(e.get("settled")),
+            "drift_per_cycle": e.get("drift_per_cycle"), "h_mean_m": e["h_mean_m"], "alpha_mean_deg": e.get("alpha_mean_deg"),
+            "frequency_hz": e.get("frequency"),
+            "alpha_2f0_deg": None if amp_a is None else float(np.rad2deg(abs(amp_a[2]))),
+            "alpha_3f0_deg": None if amp_a is None else float(np.rad2deg(abs(amp_a[3]))),
+            "h_2f0_m": None if amp_h is None else float(abs(amp_h[2])),
+            "h_3f0_m": None if amp_h is None else float(abs(amp_h[3]))}
+
+
+DIFF_KEYS = ("alpha_amplitude_deg", "h_mean_m", "alpha_2f0_deg", "alpha_3f0_deg", "h_2f0_m", "h_3f0_m")
+
+
+def variant_rows(td: dict, variant: Variant) -> list:
+    """Per speed: SS and LD numbers (``td``: {geometry: per-case entries}) and LD - SS of ``DIFF_KEYS``."""
+    rows = []
+    for k, e_ss in enumerate(td[GEOMS[0]]):
+        U = e_ss["speed"]
+        per = {g: _entry_numbers(td[g][k]) for g in GEOMS}
+        ss, ld = per[GEOMS[0]], per[GEOMS[1]]
+        diff = {k: (ld[k] - ss[k]) if ss.get(k) is not None and ld.get(k) is not None else None for k in DIFF_KEYS}
+        rel = (100.0 * diff["alpha_amplitude_deg"] / ss["alpha_amplitude_deg"]
+               if diff["alpha_amplitude_deg"] is not None and ss["alpha_amplitude_deg"] else None)
+        rows.append({"variant": variant.name, "speed": float(U), "stress_stiffening": ss, "large_deformation": ld,
+                     "ld_minus_ss": diff, "ld_minus_ss_amplitude_percent": rel,
+                     "both_settled": bool(ss.get("settled") and ld.get("settled"))})
+    return rows
+
+
+def markdown(rows: list, variants: dict) -> str:
+    f = lambda v, s="{:.4g}": "-" if v is None else s.format(v)  # noqa: E731
+    out = ["# LD - SS at xi = 0, per modelling choice (mid-span)", "",
+           "alpha: stable torsional amplitude (deg); h mean: mean vertical displacement (m, + up); "
+           "2f0, 3f0: harmonic components of the torsion (deg). `*`: a geometry not settled (last cycles not "
+           "within 1 %; its A_inf is in the JSON).", "",
+           "| variant | U (m/s) | alpha SS | alpha LD | LD A_inf | LD-SS (deg) | LD-SS (%) | h mean SS | h mean LD | "
+           "alpha 2f0 SS | alpha 2f0 LD | alpha 3f0 SS | alpha 3f0 LD | settled |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ss, ld, d = r["stress_stiffening"], r["large_deformation"], r["ld_minus_ss"]
+        out.append(f"| {r['variant']} | {r['speed']:g} | {f(ss.get('alpha_amplitude_deg'))} | "
+                   f"{f(ld.get('alpha_amplitude_deg'))} | {f(ld.get('alpha_amplitude_inf_deg'))} | "
+                   f"{f(d['alpha_amplitude_deg'], '{:+.4g}')} | "
+                   f"{f(r['ld_minus_ss_amplitude_percent'], '{:+.3g}')} | {f(ss.get('h_mean_m'))} | "
+                   f"{f(ld.get('h_mean_m'))} | {f(ss.get('alpha_2f0_deg'))} | {f(ld.get('alpha_2f0_deg'))} | "
+                   f"{f(ss.get('alpha_3f0_deg'))} | {f(ld.get('alpha_3f0_deg'))} | "
+                   f"{'yes' if r['both_settled'] else '*'} |")
+    out += ["", "Variants:", ""] + [f"- `{v.name}`: {v.description}" for v in variants.values()]
+    return "\n".join(out) + "\n"
+
+
+def plot(out: Path, rows: list, variants: dict, written: list):
+    from taichi_flutter.study import figures as fg
+
+    plt = fg._plt()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    panels = ((axes[0, 0], lambda r, g: r[g].get("alpha_amplitude_deg"), "stable alpha amplitude (deg)"),
+              (axes[0, 1], lambda r, g: r[g].get("h_mean_m"), "mean h at mid-span (m, + up)"),
+              (axes[1, 0], lambda r, g: r[g].get("alpha_2f0_deg"), "alpha 2 f0 component (deg)"),
+              (axes[1, 1], lambda r, g: r[g].get("alpha_3f0_deg"), "alpha 3 f0 component (deg)"))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, get, label in panels:
+        for k, v in enumerate(variants.values()):
+            rs = [r for r in rows if r["variant"] == v.name]
+            for g, ls, mk in (("stress_stiffening", "--", "s"), ("large_deformation", "-", "o")):
+                U = [r["speed"] for r in rs if get(r, g) is not None]
+                y = [get(r, g) for r in rs if get(r, g) is not None]
+                filled = [r[g].get("settled") for r in rs if get(r, g) is not None]
+                ax.plot(U, y, ls, color=colors[k % len(colors)], lw=1.0, label=f"{v.name}, {g.replace('_', ' ')}")
+                for u, yy, fl in zip(U, y, filled):
+                    ax.plot(u, yy, mk, color=colors[k % len(colors)], ms=4, mfc=None if fl else "none")
+        ax.set_xlabel("U (m/s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle("paper_1650m, xi = 0: stress stiffening (dashed) vs large deformation (solid) per modelling "
+                 "choice; open = not settled", fontsize=9)
+    fg._save(fig, out / f"{NAME}.png", written)
+
+
+def main(argv=None):
+    from taichi_flutter.runs.ranges import parse_range
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    p.add_argument("--speeds", default=None, help="wind speeds start:stop:step (m/s; default 32:40:2)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time per case (s; default 200)")
+    p.add_argument("--out", default=None, help=f"output directory (default out/{NAME}, with --quick out/{NAME}_quick)")
+    p.add_argument("--quick", action="store_true", help="small_suspension, 2 speeds, 30 s: a smoke run")
+    args = p.parse_args(argv)
+    from taichi_flutter.errors import UserError
+
+    t0 = time.perf_counter()
+    names = [s.strip() for s in args.variants.split(",") if s.strip()]
+    bad = [n for n in names if n not in VARIANTS]
+    if bad or not names:
+        raise UserError(f"--variants {args.variants!r}: unknown {', '.join(bad) or '(none given)'}; "
+                         f"use {', '.join(VARIANTS)}")
+    variants = {n: VARIANTS[n] for n in names}
+    if args.quick:
+        model_path, speeds_text, duration, n_modes = SMALL_MODEL, args.speeds or "95:105:10", args.duration or 30.0, 50
+    else:
+        model_path, speeds_text, duration, n_modes = ps.MODEL, args.speeds or "32:40:2", args.duration or 200.0, None
+    speeds = parse_range(speeds_text, "--speeds")
+    if not duration > 0:
+        raise UserError(f"--duration {duration!r}: must be positive")
+    out = Path(args.out or ROOT / "out" / (NAME + ("_quick" if args.quick else "")))
+    out.mkdir(parents=True, exist_ok=True)
+    rows, walls = [], {}
+    for v in variants.values():
+        vdir = out / v.name
+        print(f"{NAME}: variant {v.name} ({v.description}) into {vdir}", flush=True)
+        td, walls[v.name] = run_variant(v, model_path, speeds, duration, vdir, n_modes)
+        rows += variant_rows(td, v)
+    figures: list = []
+    plot(out, rows, variants, figures)
+    (out / f"{NAME}.md").write_text(markdown(rows, variants))
+    from taichi_flutter.commands._common import write_json
+
+    write_json(out / f"{NAME}.json", {
+        "experiment": NAME, "model": str(model_path), "rf": str(ps.RF), "speeds": list(map(float, speeds)),
+        "duration_s": duration, "damping": 0.0, "start": "lco",
+        "variants": {k: {"description": v.description, "hangers_tension_only": v.hangers_tension_only,
+                         "static_wind_angle_deg": v.static_wind_angle_deg, "polar_mass_at": v.polar_mass_at,
+                         "wall_s": walls[k]}
+                     for k, v in variants.items()},
+        "rows": rows, "figures": figures, "wall_s": time.perf_counter() - t0,
+        "units": {"alpha": "deg", "h": "m (+ up)", "drift_per_cycle": "relative change of the cycle amplitude"}})
+    print(markdown(rows, variants))
+    print(f"{NAME}: wrote {out / (NAME + '.json')}, .md and {len(figures)} figure(s) in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    from taichi_flutter.errors import UserError
+
+    try:
+        sys.exit(main())
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
