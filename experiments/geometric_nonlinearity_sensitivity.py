@@ -247,31 +247,39 @@ def markdown(rows: list, variants: dict) -> str:
 
 
 def plot(out: Path, rows: list, variants: dict, written: list):
+    """LD - SS of the amplitude (%) per variant; the mean uplift and the 2 f0 / 3 f0 torsion components of both
+    geometries (SS dashed, LD solid); open markers: a geometry not settled."""
     from taichi_flutter.study import figures as fg
 
     plt = fg._plt()
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
-    panels = ((axes[0, 0], lambda r, g: r[g].get("alpha_amplitude_deg"), "stable alpha amplitude (deg)"),
-              (axes[0, 1], lambda r, g: r[g].get("h_mean_m"), "mean h at mid-span (m, + up)"),
-              (axes[1, 0], lambda r, g: r[g].get("alpha_2f0_deg"), "alpha 2 f0 component (deg)"),
-              (axes[1, 1], lambda r, g: r[g].get("alpha_3f0_deg"), "alpha 3 f0 component (deg)"))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, get, label in panels:
-        for k, v in enumerate(variants.values()):
-            rs = [r for r in rows if r["variant"] == v.name]
+    for k, v in enumerate(variants.values()):
+        c = colors[k % len(colors)]
+        rs = [r for r in rows if r["variant"] == v.name]
+        pts = [(r["speed"], r["ld_minus_ss_amplitude_percent"], r["both_settled"]) for r in rs
+               if r["ld_minus_ss_amplitude_percent"] is not None]
+        axes[0, 0].plot([p[0] for p in pts], [p[1] for p in pts], "-", color=c, lw=1.0, label=v.name)
+        for u, y, settled in pts:
+            axes[0, 0].plot(u, y, "o", color=c, ms=4, mfc=c if settled else "none")
+        for ax, key in ((axes[0, 1], "h_mean_m"), (axes[1, 0], "alpha_2f0_deg"), (axes[1, 1], "alpha_3f0_deg")):
             for g, ls, mk in (("stress_stiffening", "--", "s"), ("large_deformation", "-", "o")):
-                U = [r["speed"] for r in rs if get(r, g) is not None]
-                y = [get(r, g) for r in rs if get(r, g) is not None]
-                filled = [r[g].get("settled") for r in rs if get(r, g) is not None]
-                ax.plot(U, y, ls, color=colors[k % len(colors)], lw=1.0, label=f"{v.name}, {g.replace('_', ' ')}")
-                for u, yy, fl in zip(U, y, filled):
-                    ax.plot(u, yy, mk, color=colors[k % len(colors)], ms=4, mfc=None if fl else "none")
+                pts = [(r["speed"], r[g].get(key), r[g].get("settled")) for r in rs if r[g].get(key) is not None]
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], ls, color=c, lw=1.0,
+                        label=f"{v.name}, {g.replace('_', ' ')}")
+                for u, y, settled in pts:
+                    ax.plot(u, y, mk, color=c, ms=4, mfc=c if settled else "none")
+    labels = ("LD - SS stable alpha amplitude (%)", "mean h at mid-span (m, + up)", "alpha 2 f0 component (deg)",
+              "alpha 3 f0 component (deg)")
+    for ax, label in zip(axes.flat, labels):
         ax.set_xlabel("U (m/s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=6)
-    fig.suptitle("paper_1650m, xi = 0: stress stiffening (dashed) vs large deformation (solid) per modelling "
-                 "choice; open = not settled", fontsize=9)
+    axes[0, 0].axhline(0.0, color="k", lw=0.6)
+    axes[0, 0].legend(fontsize=7)
+    axes[0, 1].legend(fontsize=5, ncol=2)
+    fig.suptitle("paper_1650m, xi = 0, LCO starts: large deformation vs stress stiffening per modelling choice "
+                 "(SS dashed, LD solid; open = not settled)", fontsize=9)
     fg._save(fig, out / f"{NAME}.png", written)
 
 
