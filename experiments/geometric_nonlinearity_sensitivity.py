@@ -79,15 +79,17 @@ class Variant:
     hangers_tension_only: bool = True
     static_wind_angle_deg: float | None = None  # mean angle of attack of the static wind load (None: no load)
     polar_mass_at: str = "spine"  # the bridge builder's deck.polar_mass_at
+    duration_factor: float = 1.0  # x --duration (the static wind's step load needs a longer settling)
 
 
 VARIANTS = {
     "baseline": Variant("baseline", "shipped model: hangers tension-only, no static wind load"),
     "hangers_tc": Variant("hangers_tc", "hangers tension-compression", hangers_tension_only=False),
     "static_wind_+3": Variant("static_wind_+3", "static wind load at a +3 deg (nose-up) mean angle: C_L = 2 pi a, "
-                              "C_M = pi/2 a (the data's quasi-steady slopes), C_D = 0", static_wind_angle_deg=3.0),
+                              "C_M = pi/2 a (the data's quasi-steady slopes), C_D = 0", static_wind_angle_deg=3.0,
+                              duration_factor=2.0),
     "static_wind_-3": Variant("static_wind_-3", "static wind load at a -3 deg (nose-down) mean angle",
-                              static_wind_angle_deg=-3.0),
+                              static_wind_angle_deg=-3.0, duration_factor=2.0),
     "polar_anchors": Variant("polar_anchors", "girder polar mass as translational masses at the hanger anchor points "
                              "(bridge builder deck.polar_mass_at = \"anchors\"; rebuilt from bridge.toml)",
                              polar_mass_at="anchors"),
@@ -126,7 +128,7 @@ def run_variant(variant: Variant, model_path: Path, speeds, duration: float, out
 
     kw = {} if n_modes is None else {"n_modes": n_modes}
     config = StudyConfig(str(variant_model(model_path, variant, outdir)), str(ps.RF), np.asarray(speeds, float),
-                         dampings=(0.0,), duration=duration, start="lco", reuse=True, **kw)
+                         dampings=(0.0,), duration=duration * variant.duration_factor, start="lco", reuse=True, **kw)
     t0 = time.perf_counter()
     if variant.static_wind_angle_deg is not None:
         entries = run_static_wind(config, variant.static_wind_angle_deg, outdir)
@@ -142,14 +144,15 @@ def run_static_wind(config, angle_deg: float, outdir: Path) -> dict:
     C_L = dC_L/dalpha a, C_M = dC_M/dalpha a at the mean angle a (the RF file's quasi-steady slopes; the
     shipped data have no static coefficients, so C_L = C_M = 0 at 0 deg), C_D = 0 (no drag data). The load is
     applied at t = 0 on top of the LCO start (a step: the mean deformation it causes is part of the transient
-    the settling check sees). A results file is reused when ``static_wind.json`` beside it names the same
-    angle and the spec matches."""
+    the settling check sees; hence twice the duration). A results file is reused when ``static_wind.json``
+    beside it names the same load and the spec matches; a shorter finished run of the same load is extended
+    from its checkpoint (``run_explicit(resume=True)``)."""
     import json
 
     from taichi_flutter.commands._common import write_json
     from taichi_flutter.model.toml_io import load_model
     from taichi_flutter.runs.batch import prepare
-    from taichi_flutter.runs.explicit_driver import run_explicit
+    from taichi_flutter.runs.explicit_driver import checkpoint_spec_sha256, run_explicit
     from taichi_flutter.study.frequency_cases import frequency_cases
     from taichi_flutter.study.postprocess import analyse_run
     from taichi_flutter.study.runner import load_rf, rf_file
@@ -175,12 +178,13 @@ def run_static_wind(config, angle_deg: float, outdir: Path) -> dict:
         path = batch_path(outdir, geom, 0.0)
         run = load_time_run(path, model, config, geom, 0.0, spec=plan.spec) if same else None
         if run is None:
+            resume = same and checkpoint_spec_sha256(path) is not None
             batch = prepare(plan.spec)
             load = static_wind_load(model, batch.speeds(), coeffs["C_D"], coeffs["C_L"], coeffs["C_M"], B,
                                     rho=config.rho, reference_u=batch.initial.u)
             print(f"  {geom}: static wind C_L = {coeffs['C_L']:.4f}, C_M = {coeffs['C_M']:.4f} at {angle_deg:g} deg",
                   flush=True)
-            run_explicit(batch, path, progress=False, extra_plugins=(load,), log=print,
+            run_explicit(batch, path, resume=resume, progress=False, extra_plugins=(load,), log=print,
                          attrs={"static_wind_json": json.dumps(coeffs)})
             run = load_time_run(path, model, config, geom, 0.0, spec=plan.spec)
         entries[geom] = analyse_run(run, config, rf)["cases"]
@@ -327,7 +331,7 @@ def main(argv=None):
         "duration_s": duration, "damping": 0.0, "start": "lco",
         "variants": {k: {"description": v.description, "hangers_tension_only": v.hangers_tension_only,
                          "static_wind_angle_deg": v.static_wind_angle_deg, "polar_mass_at": v.polar_mass_at,
-                         "wall_s": walls[k]}
+                         "duration_s": duration * v.duration_factor, "wall_s": walls[k]}
                      for k, v in variants.items()},
         "rows": rows, "figures": figures, "wall_s": time.perf_counter() - t0,
         "units": {"alpha": "deg", "h": "m (+ up)", "drift_per_cycle": "relative change of the cycle amplitude"}})
