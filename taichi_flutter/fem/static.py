@@ -49,7 +49,7 @@ class StaticResult:
     reactions: np.ndarray
     truss_axial_force: np.ndarray
     steps: list = field(default_factory=list)
-    geometry: str = "large-deformation"
+    geometry: Geometry = Geometry.LARGE_DEFORMATION
 
 
 def factorize(K: sp.csr_matrix, system: StructuralSystem, what: str = "stiffness"):
@@ -89,7 +89,7 @@ def describe_mechanism(K: sp.csr_matrix, system: StructuralSystem, what: str = "
 def solve_static(
     system: StructuralSystem,
     load_case: str | None,
-    geometry: str = "large-deformation",
+    geometry: Geometry | str = Geometry.LARGE_DEFORMATION,
     n_steps: int = 10,
     state0: StructuralState | None = None,
     force_tol: float = 1e-9,

@@ -57,6 +57,7 @@ from scipy.optimize import brentq
 from taichi_flutter import conventions as cv
 from taichi_flutter.backend import single_blas_thread
 from taichi_flutter.fem.damping import rayleigh_coefficients
+from taichi_flutter.fem.geometry import Geometry
 from taichi_flutter.fem.modal import ModalResult, modal_analysis
 from taichi_flutter.fem.state import StructuralState
 from taichi_flutter.fem.system import StructuralSystem
@@ -144,7 +145,7 @@ def deck_kind(deck: DeckAero, x_red: np.ndarray, B: float) -> str:
 
 def build_problem(model, B: float, *, rho: float = cv.AIR_DENSITY, n_modes: int = 20, damping=0.0,
                   rayleigh_modes=None, load_case: str | None = "dead", group: str = "deck",
-                  formulation: str = "lumped", geometry: str = "stress-stiffening",
+                  formulation: str = "lumped", geometry: Geometry | str = Geometry.STRESS_STIFFENING,
                   system: StructuralSystem | None = None) -> FlutterProblem:
     """Assemble M, K_t, C_s and the deck of ``model`` at its initial (form-found) state.
 

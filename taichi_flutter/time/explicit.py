@@ -242,8 +242,9 @@ class ExplicitSolver:
     chunk : most steps per kernel launch (recorder buffers hold one chunk; read back after each)
     """
 
-    def __init__(self, model, n_cases: int, geometry: str = "large-deformation", load_case: str | None = None,
-                 rayleigh=None, damping=None, plugins=(), recorders=(), initial: StructuralState | None = None,
+    def __init__(self, model, n_cases: int, geometry: Geometry | str = Geometry.LARGE_DEFORMATION,
+                 load_case: str | None = None, rayleigh=None, damping=None, plugins=(), recorders=(),
+                 initial: StructuralState | None = None,
                  equilibrate="auto", bound: float | None = None, omega_bound: float = 1e4, lanes: int | None = None,
                  assembly: str = "gather", arch: str = "cpu", rotary_floor: bool = True, chunk: int = DEFAULT_CHUNK,
                  verbose: bool = False, damping_model: str = "lowpass", damping_cutoff=None,

@@ -179,8 +179,9 @@ class ImplicitSolver:
     """
 
     def __init__(self, system: StructuralSystem, dt: float, scheme: Scheme | None = None,
-                 geometry: str = "large-deformation", dead_load=None, state0: StructuralState | None = None,
-                 rayleigh: tuple[float, float] | None = None, rayleigh_stiffness: str = "committed",
+                 geometry: Geometry | str = Geometry.LARGE_DEFORMATION, dead_load=None,
+                 state0: StructuralState | None = None, rayleigh: tuple[float, float] | None = None,
+                 rayleigh_stiffness: str = "committed",
                  external=None, newton: str = "full", predictor: str = "displacement", force_tol: float = 1e-8,
                  max_iterations: int = 25, max_cuts: int = 4, roundoff_factor: float = 100.0,
                  exact_inertia_above: float = 1e-2):
