@@ -21,7 +21,8 @@ def test_what_each_mode_means():
     """Constant stiffness except large deformation; the prestressed tangent except linear; modes with
     stress stiffening unless linear."""
     table = {g.value: (g.constant_stiffness, g.prestressed, g.modal) for g in Geometry}
-    assert table == {"linear": (True, False, Geometry.LINEAR), "stress-stiffening": (True, True, Geometry.STRESS_STIFFENING),
+    assert table == {"linear": (True, False, Geometry.LINEAR),
+                     "stress-stiffening": (True, True, Geometry.STRESS_STIFFENING),
                      "large-deformation": (False, True, Geometry.STRESS_STIFFENING)}
 
 
