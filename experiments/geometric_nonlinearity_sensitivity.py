@@ -3,7 +3,7 @@ the stable mid-span torsional amplitude, the mean mid-span uplift and the 2 f0 /
 m/s (xi = 0), as one modelling choice at a time is changed from the shipped paper_1650m model (issue 13).
 
     python experiments/geometric_nonlinearity_sensitivity.py [--variants baseline,hangers_tc]
-        [--speeds 32:40:2] [--duration 200] [--out out/geometric_nonlinearity_sensitivity] [--quick]
+        [--speeds 32:40:2] [--duration 200] [--out out/geometric_nonlinearity_sensitivity] [--quick] [--no-run]
 
 What it does
 ------------
@@ -120,22 +120,46 @@ def variant_model(base_model_path: Path, variant: Variant, outdir: Path) -> Path
     return path
 
 
-def run_variant(variant: Variant, model_path: Path, speeds, duration: float, outdir: Path, n_modes: int | None):
+def run_variant(variant: Variant, model_path: Path, speeds, duration: float, outdir: Path, n_modes: int | None,
+                allow_run: bool = True):
     """The study (xi = 0, both geometries, LCO starts) of one variant in ``outdir`` (reused when it matches):
-    ({geometry: per-case entries of ``analyse_run``}, wall s)."""
+    ({geometry: per-case entries of ``analyse_run``}, wall s). ``allow_run=False``: only read the results
+    files ``outdir`` holds (model, aerodynamics, speeds, duration and start checked; no frequency domain)."""
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
 
     kw = {} if n_modes is None else {"n_modes": n_modes}
-    config = StudyConfig(str(variant_model(model_path, variant, outdir)), str(ps.RF), np.asarray(speeds, float),
+    path = variant_model(model_path, variant, outdir) if allow_run else (
+        outdir / "model.toml" if (outdir / "model.toml").is_file() else model_path)
+    config = StudyConfig(str(path), str(ps.RF), np.asarray(speeds, float),
                          dampings=(0.0,), duration=duration * variant.duration_factor, start="lco", reuse=True, **kw)
     t0 = time.perf_counter()
+    if not allow_run:
+        return read_variant(config, outdir), time.perf_counter() - t0
     if variant.static_wind_angle_deg is not None:
         entries = run_static_wind(config, variant.static_wind_angle_deg, outdir)
         return entries, time.perf_counter() - t0
     run_study(config, outdir, progress=False)
     study = ps.load_or_run(outdir, any_study=True, log=lambda s: None)
     return study.time_domain, time.perf_counter() - t0
+
+
+def read_variant(config, outdir: Path) -> dict:
+    """{geometry: per-case entries} of the results files a variant's directory holds (``--no-run``)."""
+    from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.study.postprocess import analyse_run
+    from taichi_flutter.study.runner import load_rf
+    from taichi_flutter.study.time_cases import batch_path, load_time_run
+
+    model, rf = load_model(config.model_path), load_rf(config.aero_path, lambda s: None)
+    out = {}
+    for geom in GEOMS:
+        run = load_time_run(batch_path(outdir, geom, 0.0), model, config, geom, 0.0)
+        if run is None:
+            raise SystemExit(f"{batch_path(outdir, geom, 0.0)} is missing or was run with other settings; "
+                             f"not running it (--no-run)")
+        out[geom] = analyse_run(run, config, rf)["cases"]
+    return out
 
 
 def run_static_wind(config, angle_deg: float, outdir: Path) -> dict:
@@ -296,6 +320,7 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=None, help="simulated time per case (s; default 200)")
     p.add_argument("--out", default=None, help=f"output directory (default out/{NAME}, with --quick out/{NAME}_quick)")
     p.add_argument("--quick", action="store_true", help="small_suspension, 2 speeds, 30 s: a smoke run")
+    p.add_argument("--no-run", action="store_true", help="only read the variants' results files; run nothing")
     args = p.parse_args(argv)
     from taichi_flutter.errors import UserError
 
@@ -319,7 +344,7 @@ def main(argv=None):
     for v in variants.values():
         vdir = out / v.name
         print(f"{NAME}: variant {v.name} ({v.description}) into {vdir}", flush=True)
-        td, walls[v.name] = run_variant(v, model_path, speeds, duration, vdir, n_modes)
+        td, walls[v.name] = run_variant(v, model_path, speeds, duration, vdir, n_modes, allow_run=not args.no_run)
         rows += variant_rows(td, v)
     figures: list = []
     plot(out, rows, variants, figures)
