@@ -43,8 +43,7 @@ NAME = "flutter_frequency"
 
 def table(st, damping: float) -> dict:
     """The frequency-domain LCO frequencies and the time-domain f0 per geometry at ``damping``."""
-    fd = st.summary["frequency_domain"][ps._key(st.summary["frequency_domain"], damping)] \
-        if any(abs(float(k) - damping) < 1e-12 for k in st.summary["frequency_domain"]) else None
+    fd = next((v for k, v in st.summary["frequency_domain"].items() if abs(float(k) - damping) < 1e-12), None)
     if fd is None:
         raise SystemExit(f"the study has no frequency-domain case at xi = {damping:g}")
     fd_lco = {float(r["speed"]): float(r["frequency"]) for r in fd["lco"] if r["stable"]}
