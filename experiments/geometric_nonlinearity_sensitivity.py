@@ -3,7 +3,7 @@ the stable mid-span torsional amplitude, the mean mid-span uplift and the 2 f0 /
 m/s (xi = 0), as one modelling choice at a time is changed from the shipped paper_1650m model (issue 13).
 
     python experiments/geometric_nonlinearity_sensitivity.py [--variants baseline,hangers_tc]
-        [--speeds 32:40:2] [--duration 200] [--out out/geometric_nonlinearity_sensitivity] [--quick] [--no-run]
+        [--speeds 32:40:2] [--duration 150] [--out out/geometric_nonlinearity_sensitivity] [--quick] [--no-run]
 
 What it does
 ------------
@@ -43,9 +43,11 @@ and A_inf with the record's coverage of the attraction time, and the markdown ta
 ``--quick``: models/small_suspension, 95 and 105 m/s, 30 s (a smoke run for the tests, ~2-4 min per variant);
 its numbers are not the paper bridge's.
 
-Cost (paper_1650m, the default 5 speeds x 200 s, measured at load 5-7 on the 2-core machine): per variant
-~1 min frequency domain + 2 batches of ~2.7 min (6,500 case-steps/s), ~8 min; all five ~40 min. A
-variant whose results match is read back (its frequency domain still runs: ~1 min).
+Cost (paper_1650m, 5 speeds, measured at load 5-7 on the 2-core machine): a batch runs at ~6,500
+case-steps/s, i.e. ~0.8 s wall per simulated second; per variant ~1 min frequency domain + 2 batches. At
+200 s (the table in docs/results.md: ``--duration 200``) a variant took 8.3-9.5 min; the default 150 s
+(static-wind variants 300 s) makes the five ~35 min. A variant whose results match is read back (its
+frequency domain still runs: ~1 min); ``--no-run`` only reads them (seconds).
 
 Output (``--out``): ``geometric_nonlinearity_sensitivity.json`` and ``.md`` (the table),
 ``geometric_nonlinearity_sensitivity.png``, and per variant its study directory.
@@ -317,7 +319,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
     p.add_argument("--speeds", default=None, help="wind speeds start:stop:step (m/s; default 32:40:2)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time per case (s; default 200)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time per case (s; default 150; the static-wind variants twice that)")
     p.add_argument("--out", default=None, help=f"output directory (default out/{NAME}, with --quick out/{NAME}_quick)")
     p.add_argument("--quick", action="store_true", help="small_suspension, 2 speeds, 30 s: a smoke run")
     p.add_argument("--no-run", action="store_true", help="only read the variants' results files; run nothing")
@@ -334,7 +337,7 @@ def main(argv=None):
     if args.quick:
         model_path, speeds_text, duration, n_modes = SMALL_MODEL, args.speeds or "95:105:10", args.duration or 30.0, 50
     else:
-        model_path, speeds_text, duration, n_modes = ps.MODEL, args.speeds or "32:40:2", args.duration or 200.0, None
+        model_path, speeds_text, duration, n_modes = ps.MODEL, args.speeds or "32:40:2", args.duration or 150.0, None
     speeds = parse_range(speeds_text, "--speeds")
     if not duration > 0:
         raise UserError(f"--duration {duration!r}: must be positive")
