@@ -3,7 +3,7 @@ the stable mid-span torsional amplitude, the mean mid-span uplift and the 2 f0 /
 m/s (xi = 0), as one modelling choice at a time is changed from the shipped paper_1650m model (issue 13).
 
     python experiments/geometric_nonlinearity_sensitivity.py [--variants baseline,hangers_tc]
-        [--speeds 32:40:2] [--duration 200] [--out out/geometric_nonlinearity_sensitivity] [--quick]
+        [--speeds 32:40:2] [--duration 150] [--out out/geometric_nonlinearity_sensitivity] [--quick] [--no-run]
 
 What it does
 ------------
@@ -43,9 +43,11 @@ and A_inf with the record's coverage of the attraction time, and the markdown ta
 ``--quick``: models/small_suspension, 95 and 105 m/s, 30 s (a smoke run for the tests, ~2-4 min per variant);
 its numbers are not the paper bridge's.
 
-Cost (paper_1650m, the default 5 speeds x 200 s, measured at load 5-7 on the 2-core machine): per variant
-~1 min frequency domain + 2 batches of ~2.7 min (6,500 case-steps/s), ~8 min; all five ~40 min. A
-variant whose results match is read back (its frequency domain still runs: ~1 min).
+Cost (paper_1650m, 5 speeds, measured at load 5-7 on the 2-core machine): a batch runs at ~6,500
+case-steps/s, i.e. ~0.8 s wall per simulated second; per variant ~1 min frequency domain + 2 batches. At
+200 s (the table in docs/results.md: ``--duration 200``) a variant took 8.3-9.5 min; the default 150 s
+(static-wind variants 300 s) makes the five ~35 min. A variant whose results match is read back (its
+frequency domain still runs: ~1 min); ``--no-run`` only reads them (seconds).
 
 Output (``--out``): ``geometric_nonlinearity_sensitivity.json`` and ``.md`` (the table),
 ``geometric_nonlinearity_sensitivity.png``, and per variant its study directory.
@@ -120,22 +122,46 @@ def variant_model(base_model_path: Path, variant: Variant, outdir: Path) -> Path
     return path
 
 
-def run_variant(variant: Variant, model_path: Path, speeds, duration: float, outdir: Path, n_modes: int | None):
+def run_variant(variant: Variant, model_path: Path, speeds, duration: float, outdir: Path, n_modes: int | None,
+                allow_run: bool = True):
     """The study (xi = 0, both geometries, LCO starts) of one variant in ``outdir`` (reused when it matches):
-    ({geometry: per-case entries of ``analyse_run``}, wall s)."""
+    ({geometry: per-case entries of ``analyse_run``}, wall s). ``allow_run=False``: only read the results
+    files ``outdir`` holds (model, aerodynamics, speeds, duration and start checked; no frequency domain)."""
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.runner import run_study
 
     kw = {} if n_modes is None else {"n_modes": n_modes}
-    config = StudyConfig(str(variant_model(model_path, variant, outdir)), str(ps.RF), np.asarray(speeds, float),
+    path = variant_model(model_path, variant, outdir) if allow_run else (
+        outdir / "model.toml" if (outdir / "model.toml").is_file() else model_path)
+    config = StudyConfig(str(path), str(ps.RF), np.asarray(speeds, float),
                          dampings=(0.0,), duration=duration * variant.duration_factor, start="lco", reuse=True, **kw)
     t0 = time.perf_counter()
+    if not allow_run:
+        return read_variant(config, outdir), time.perf_counter() - t0
     if variant.static_wind_angle_deg is not None:
         entries = run_static_wind(config, variant.static_wind_angle_deg, outdir)
         return entries, time.perf_counter() - t0
     run_study(config, outdir, progress=False)
     study = ps.load_or_run(outdir, any_study=True, log=lambda s: None)
     return study.time_domain, time.perf_counter() - t0
+
+
+def read_variant(config, outdir: Path) -> dict:
+    """{geometry: per-case entries} of the results files a variant's directory holds (``--no-run``)."""
+    from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.study.postprocess import analyse_run
+    from taichi_flutter.study.runner import load_rf
+    from taichi_flutter.study.time_cases import batch_path, load_time_run
+
+    model, rf = load_model(config.model_path), load_rf(config.aero_path, lambda s: None)
+    out = {}
+    for geom in GEOMS:
+        run = load_time_run(batch_path(outdir, geom, 0.0), model, config, geom, 0.0)
+        if run is None:
+            raise SystemExit(f"{batch_path(outdir, geom, 0.0)} is missing or was run with other settings; "
+                             f"not running it (--no-run)")
+        out[geom] = analyse_run(run, config, rf)["cases"]
+    return out
 
 
 def run_static_wind(config, angle_deg: float, outdir: Path) -> dict:
@@ -293,9 +319,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
     p.add_argument("--speeds", default=None, help="wind speeds start:stop:step (m/s; default 32:40:2)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time per case (s; default 200)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time per case (s; default 150; the static-wind variants twice that)")
     p.add_argument("--out", default=None, help=f"output directory (default out/{NAME}, with --quick out/{NAME}_quick)")
     p.add_argument("--quick", action="store_true", help="small_suspension, 2 speeds, 30 s: a smoke run")
+    p.add_argument("--no-run", action="store_true", help="only read the variants' results files; run nothing")
     args = p.parse_args(argv)
     from taichi_flutter.errors import UserError
 
@@ -309,7 +337,7 @@ def main(argv=None):
     if args.quick:
         model_path, speeds_text, duration, n_modes = SMALL_MODEL, args.speeds or "95:105:10", args.duration or 30.0, 50
     else:
-        model_path, speeds_text, duration, n_modes = ps.MODEL, args.speeds or "32:40:2", args.duration or 200.0, None
+        model_path, speeds_text, duration, n_modes = ps.MODEL, args.speeds or "32:40:2", args.duration or 150.0, None
     speeds = parse_range(speeds_text, "--speeds")
     if not duration > 0:
         raise UserError(f"--duration {duration!r}: must be positive")
@@ -319,7 +347,7 @@ def main(argv=None):
     for v in variants.values():
         vdir = out / v.name
         print(f"{NAME}: variant {v.name} ({v.description}) into {vdir}", flush=True)
-        td, walls[v.name] = run_variant(v, model_path, speeds, duration, vdir, n_modes)
+        td, walls[v.name] = run_variant(v, model_path, speeds, duration, vdir, n_modes, allow_run=not args.no_run)
         rows += variant_rows(td, v)
     figures: list = []
     plot(out, rows, variants, figures)
