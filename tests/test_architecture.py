@@ -20,14 +20,9 @@ KNOWN_CYCLES: set = set()
 KNOWN_PRIVATE = {
     ("taichi_flutter.fem.modal", "_free_full"),  # issue 15 item 1: public DofMap accessor
     ("taichi_flutter.time.explicit", "_free_full"),  # issue 15 item 1
-    ("taichi_flutter.time.explicit", "_buf"),  # issue 15 item 1: recorder buffers owned by the program
     ("taichi_flutter.time.explicit_stability", "_free_full"),  # issue 15 item 1
     ("taichi_flutter.time.explicit_kernels", "_b"),  # issue 15 item 3: kernel split of explicit_kernels
     ("taichi_flutter.time.explicit_plugins", "_b"),  # issue 15 item 3
-    ("taichi_flutter.time.explicit_kernels", "_node_map"),  # issue 15 item 1: plug-in buffers
-    ("taichi_flutter.time.explicit_kernels", "_ch_node"),  # issue 15 item 1: recorder specs
-    ("taichi_flutter.time.explicit_kernels", "_ch_dof"),  # issue 15 item 1
-    ("taichi_flutter.time.explicit_kernels", "_buf"),  # issue 15 item 1
     ("taichi_flutter.time.implicit_assembly", "_spring_full"),  # issue 15 item 1: StructuralSystem accessor
     ("taichi_flutter.time.implicit_assembly", "_spring_force"),  # issue 15 item 1
     ("taichi_flutter.time.results", "_code_name"),  # xarray-layout work on time/results.py

@@ -49,10 +49,12 @@ from ..conventions import DOF_INDEX, DOF_NAMES
 from ..fem import rotations
 from ..fem.state import StructuralState
 from ..fem.system import StructuralSystem, check_geometry
+from .explicit_kernels import N_ENERGY, STEP_CODE0
 from .explicit_plugins import cases_from_lanes, lanes_from_cases
 from .explicit_stability import SAFETY, StabilityBound, stability_bound
 
-__all__ = ["ExplicitSolver", "ExplicitState", "ExplicitResult", "Recorder", "deck_recorder", "Instability"]
+__all__ = ["ExplicitSolver", "ExplicitState", "ExplicitResult", "Recorder", "deck_recorder", "Instability",
+           "EnergyBalance", "energy_balance_of", "STEP_CHANNELS", "channel_code", "N_ENERGY"]
 
 EQUILIBRIUM_TOL = 1e-6
 """``equilibrate="auto"``: the initial residual is cancelled when below this fraction of the force scale."""
@@ -65,14 +67,23 @@ DEFAULT_CHUNK = 2000
 # recorders
 # ------------------------------------------------------------------------------------------------------
 class Recorder:
-    """Record chosen DOFs of chosen nodes every ``every`` steps, inside the kernel.
+    """Record chosen channels of chosen nodes every ``every`` steps, inside the kernel.
+
+    A recorder is a specification (nodes, channels, interval) plus the history the solver hands it after
+    each kernel launch (:meth:`append`); the sampling buffers belong to the solver's program.
 
     Parameters
     ----------
     nodes : node indices (0-based)
     dofs : names among ``ux uy uz rx ry rz`` (displacement from the reference geometry: translations and
-        the rotation vector log R, rad), or ``vx vy vz wx wy wz`` (velocity: translational and spatial
-        angular, at the half step before the sample; not for rigid-link slaves)
+        the rotation vector log R, rad), ``vx vy vz wx wy wz`` (velocity: translational and spatial
+        angular, at the half step before the sample; not for rigid-link slaves), or the step channels of a
+        plug-in node (:data:`STEP_CHANNELS`): ``lift drag moment`` the force the plug-ins applied to the node
+        (N, N m; lift +z, drag +y, moment nose-up = -MX, ``conventions.AERO_LOADS``) and ``hdot pdot
+        alphadot`` the velocity the work of that force is taken with (mid-step ``(v(n-1/2) + v(n+1/2))/2``,
+        ``conventions.AERO_KINEMATICS``): both of the *last completed step* n, i.e. at time ``t - dt`` of
+        the sample (zero before the first step); ``F dt v`` summed over the steps is the plug-ins' exact
+        work in the solver's discrete energy balance (docs/explicit-solver.md, "Energy")
     every : sampling interval in steps (samples at steps 0, every, 2 every, ... and at the end when it
         falls on one)
     name : label
@@ -86,14 +97,7 @@ class Recorder:
     def __init__(self, nodes, dofs=("ux", "uy", "uz", "rx", "ry", "rz"), every: int = 1, name: str = ""):
         self.nodes = np.atleast_1d(np.asarray(nodes, dtype=np.int64))
         dofs = (dofs,) if isinstance(dofs, str) else tuple(dofs)
-        codes = []
-        for d in dofs:
-            if d in DOF_INDEX:
-                codes.append(DOF_INDEX[d])
-            elif d in self._VEL:
-                codes.append(6 + self._VEL.index(d))
-            else:
-                raise ValueError(f"unknown recorder dof {d!r}; use {DOF_NAMES} or {self._VEL}")
+        codes = [channel_code(d) for d in dofs]
         self.dofs = dofs
         self.channels = [(int(n), int(c)) for n in self.nodes for c in codes]
         self.every = int(every)
@@ -113,16 +117,48 @@ class Recorder:
     def data(self) -> np.ndarray:
         return np.concatenate(self._data, axis=1) if self._data else np.zeros((0, 0, len(self.channels)))
 
+    @property
+    def last_time(self) -> float | None:
+        """Time of the last sample held (s), None before the first."""
+        for t in reversed(self._t):
+            if len(t):
+                return float(t[-1])
+        return None
+
+    @property
+    def step_channels(self) -> bool:
+        """Whether any channel is a step channel (plug-in force, mid-step velocity)."""
+        return any(c >= STEP_CODE0 for _, c in self.channels)
+
+    def append(self, t: np.ndarray, data: np.ndarray):
+        """Add samples: times (n,) s and values (C, n, n_channels) (the solver, after each kernel launch)."""
+        self._t.append(np.asarray(t, dtype=float))
+        self._data.append(np.asarray(data))
+
     def series(self, node: int, dof: str) -> np.ndarray:
         """(C, n_samples) history of one channel (node index, dof name)."""
-        code = DOF_INDEX[dof] if dof in DOF_INDEX else 6 + self._VEL.index(dof)
-        return self.data[:, :, self.channels.index((int(node), code))]
+        return self.data[:, :, self.channels.index((int(node), channel_code(dof)))]
 
     def clear(self):
         self._t, self._data = [], []
 
     def nbytes(self, n_cases: int, n_steps: int) -> int:
         return (n_steps // self.every + 1) * len(self.channels) * n_cases * 8
+
+
+STEP_CHANNELS = ("lift", "drag", "moment", "hdot", "pdot", "alphadot")
+"""Recorder channels of a plug-in node that belong to the last completed step (see :class:`Recorder`)."""
+
+
+def channel_code(name: str) -> int:
+    """Channel code of a recorder channel name (ValueError naming the choices)."""
+    if name in DOF_INDEX:
+        return DOF_INDEX[name]
+    if name in Recorder._VEL:
+        return 6 + Recorder._VEL.index(name)
+    if name in STEP_CHANNELS:
+        return STEP_CODE0 + STEP_CHANNELS.index(name)
+    raise ValueError(f"unknown recorder dof {name!r}; use {DOF_NAMES}, {Recorder._VEL} or {STEP_CHANNELS}")
 
 
 def deck_recorder(model, dofs=("uz", "rx"), every: int = 100, group: str = "deck", name: str = "deck") -> Recorder:
@@ -196,6 +232,73 @@ class ExplicitResult:
     info: dict = field(default_factory=dict)
 
 
+@dataclass
+class EnergyBalance:
+    """Energy account of every case over a window ``[t1, t2]`` (J; arrays (C,)), from the solver's own forces
+    (``ExplicitSolver(energy_every=...)``, :meth:`ExplicitSolver.energy_balance`; docs/explicit-solver.md,
+    "Energy").
+
+    aero_work : work of the plug-in (self-excited) forces on the structure
+    aero_work_dofs : (C, 6) the same per DOF (ux .. rz, summed over the nodes): the work of drag (uy), lift
+        (uz) and moment (rx) separately
+    damping : work dissipated by structural damping (the force the solver applies: ``alpha M v`` and the
+        stiffness term, low-pass filtered or not); > 0 when damping takes energy out
+    kinetic_change : change of the kinetic energy (half-step velocities)
+    strain_change : change of the strain energy plus the dead loads' potential: work of the internal forces
+        minus that of the dead loads (for the constant geometries the discrete quadratic form
+        ``q(n) K q(n+1) / 2`` of the constant tangent)
+    t1, t2 : the sample times used (the samples nearest the window asked for)
+    """
+
+    t1: float
+    t2: float
+    aero_work: np.ndarray
+    aero_work_dofs: np.ndarray
+    damping: np.ndarray
+    kinetic_change: np.ndarray
+    strain_change: np.ndarray
+
+    @property
+    def energy_change(self) -> np.ndarray:
+        """Change of kinetic + strain energy (+ dead-load potential) (C,), J."""
+        return self.kinetic_change + self.strain_change
+
+    @property
+    def residual(self) -> np.ndarray:
+        """``aero_work - damping - energy_change`` (C,), J: zero up to round-off and the time-step error."""
+        return self.aero_work - self.damping - self.energy_change
+
+    @property
+    def aero_scale(self) -> np.ndarray:
+        """Sum of the absolute per-DOF plug-in works (C,), J: the scale of :meth:`relative_error`."""
+        return np.abs(self.aero_work_dofs).sum(axis=1)
+
+    def relative_error(self, scale=None) -> np.ndarray:
+        """``|residual| / scale`` (C,); ``scale`` default :attr:`aero_scale` (e.g. the sum of the absolute
+        works on the harmonic components instead)."""
+        sc = self.aero_scale if scale is None else np.asarray(scale, dtype=float)
+        return np.abs(self.residual) / np.maximum(sc, 1e-300)
+
+
+def energy_balance_of(t, account, t1: float | None = None, t2: float | None = None) -> EnergyBalance:
+    """:class:`EnergyBalance` between the samples nearest ``t1`` and ``t2`` (s; default the first and the last)
+    of an energy account's history: times (n,) and values (C, n, N_ENERGY) (:meth:`ExplicitSolver.
+    energy_history`, or the same arrays read back from a results file)."""
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(account, dtype=float)
+    if len(t) < 2:
+        raise ValueError("the energy account has fewer than two samples: run longer or sample more often")
+    i1 = 0 if t1 is None else int(np.argmin(np.abs(t - float(t1))))
+    i2 = len(t) - 1 if t2 is None else int(np.argmin(np.abs(t - float(t2))))
+    if i2 <= i1:
+        raise ValueError(f"energy window [{t1}, {t2}] s holds no step between samples ({len(t)} samples, "
+                         f"{t[0]:g} to {t[-1]:g} s)")
+    d = e[:, i2] - e[:, i1]
+    return EnergyBalance(t1=float(t[i1]), t2=float(t[i2]), aero_work=d[:, 4:].sum(axis=1),
+                         aero_work_dofs=d[:, 4:].copy(), damping=d[:, 1].copy(), kinetic_change=d[:, 0].copy(),
+                         strain_change=d[:, 2] - d[:, 3])
+
+
 # ------------------------------------------------------------------------------------------------------
 # solver
 # ------------------------------------------------------------------------------------------------------
@@ -239,6 +342,9 @@ class ExplicitSolver:
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
     rotary_floor : see :func:`taichi_flutter.fem.mass.lumped_mass`
     chunk : most steps per kernel launch (recorder buffers hold one chunk; read back after each)
+    energy_every : sample the energy account every this many steps (0: off, no cost): the work of the
+        plug-in forces, of structural damping, of the internal forces and dead loads is accumulated per node
+        every step, the kinetic energy and the node sums taken at the samples (:meth:`energy_balance`)
     """
 
     def __init__(self, model, n_cases: int, geometry: str = "large-deformation", load_case: str | None = None,
@@ -246,7 +352,8 @@ class ExplicitSolver:
                  equilibrate="auto", bound: float | None = None, omega_bound: float = 1e4, lanes: int | None = None,
                  assembly: str = "gather", arch: str = "cpu", rotary_floor: bool = True, chunk: int = DEFAULT_CHUNK,
                  verbose: bool = False, damping_model: str = "lowpass", damping_cutoff=None,
-                 damping_frequencies=None, layout: str = "auto", threads: int | None = None):
+                 damping_frequencies=None, layout: str = "auto", threads: int | None = None,
+                 energy_every: int = 0):
         backend.init(arch)
         self.system = model if isinstance(model, StructuralSystem) else StructuralSystem(model, rotary_floor)
         self.model = self.system.model
@@ -282,6 +389,11 @@ class ExplicitSolver:
         for rec in self.recorders:
             self._check_recorder(rec)
             rec.samples_per_chunk = self.chunk // rec.every + 2
+        self.energy_every = int(energy_every)
+        if self.energy_every < 0:
+            raise ValueError(f"energy_every must be >= 0 steps, got {energy_every!r}")
+        self._energy = Recorder([], (), max(self.energy_every, 1), "energy")  # the account's history
+        self._energy.samples_per_chunk = self.chunk // max(self.energy_every, 1) + 2
         from .explicit_kernels import ExplicitProgram
 
         t0 = _time.perf_counter()
@@ -289,7 +401,8 @@ class ExplicitSolver:
                                        with_beta=bool(np.any(self.beta != 0.0)), plugins=self.plugins,
                                        recorders=self.recorders, assembly=assembly, bound=self.bound,
                                        omega_bound=omega_bound, lowpass=damping_model == "lowpass",
-                                       layout=self.layout, n_threads=self.threads)
+                                       layout=self.layout, n_threads=self.threads, energy_every=self.energy_every,
+                                       energy_samples=self._energy.samples_per_chunk)
         self.info = {"build_s": _time.perf_counter() - t0}
         self.program.alpha.from_numpy(lanes_from_cases(self.alpha, self.n_blocks, self.lanes))
         self.program.beta.from_numpy(lanes_from_cases(self.beta, self.n_blocks, self.lanes))
@@ -374,6 +487,9 @@ class ExplicitSolver:
         for n, c in rec.channels:
             if not 0 <= n < N:
                 raise ValueError(f"recorder {rec.name!r}: node index {n} out of range")
+            if c >= STEP_CODE0 and not any(n in pl.nodes for pl in self.plugins):
+                raise ValueError(f"recorder {rec.name!r}: {_code_name(c)} is recorded at plug-in nodes only, node "
+                                 f"{int(self.model.node_ids[n])} has no plug-in force")
             if c >= 6 and self.system.dofs.master_of[n] >= 0:
                 raise ValueError(f"recorder {rec.name!r}: velocities of rigid-link slave node "
                                  f"{int(self.model.node_ids[n])} are not recorded (record its master)")
@@ -439,7 +555,7 @@ class ExplicitSolver:
         r0[dm.slaves] = X[dm.slaves] - X[dm.masters]
         plan = dict(N=N, kind=kind, minv=minv, sl_ptr=sl_ptr, sl_idx=sl_idx, r0=r0, jb=Jb, mc=mc,
                     u0=st0.u.copy(), th0=rotations.np_log_so3(st0.R), R0=st0.R.copy(), spring=model.springs.copy(),
-                    free=free)
+                    free=free, m6=M6)
         if self.geometry == "large-deformation":
             plan["fdead"] = self.f_dead.reshape(N, 6).copy()
             bn = model.beams.nodes.astype(np.int64)
@@ -624,6 +740,10 @@ class ExplicitSolver:
             prog.residual()  # fprev = f_int(state): no stiffness damping force in the first step
         if prog.lowpass:
             prog.fdamp.fill(0.0)  # a fresh state has no damping memory (checkpoint/restore keeps it)
+        for name in ("eacc", "eaero", "fse"):  # the energy account starts here (restore() puts it back)
+            if hasattr(prog, name):
+                getattr(prog, name).fill(0.0)
+        self._energy.clear()
 
     def get_state(self) -> ExplicitState:
         """Download the state of all cases."""
@@ -751,7 +871,7 @@ class ExplicitSolver:
             self.set_state(state)
         dt = self.resolve_dt(dt)
         n_steps = int(n_steps)
-        every = [r.every for r in self.recorders]
+        every = [r.every for r in self.recorders] + ([self.energy_every] if self.energy_every else [])
         if chunk is None:
             chunk = self.chunk
             if every:
@@ -787,17 +907,18 @@ class ExplicitSolver:
             else:
                 prog.advance(k, dt, self._t, step0, first, step0, end_rec)
             self._started = True
-            for rec in self.recorders:
+            read = [(rec, lambda j=j: prog.recorder_samples(j, self.n_cases)) for j, rec in enumerate(self.recorders)]
+            if self.energy_every:
+                read.append((self._energy, lambda: prog.energy_samples_of(self.n_cases)))
+            for rec, samples in read:
                 steps = np.arange(step0, step0 + k + (1 if last else 0))
                 steps = steps[steps % rec.every == 0]
-                if len(steps) and steps[0] == step0 and rec._t and len(rec._t[-1]) \
-                        and abs(rec._t[-1][-1] - self._t) < 0.5 * dt:
+                t_last = rec.last_time
+                if len(steps) and steps[0] == step0 and t_last is not None and abs(t_last - self._t) < 0.5 * dt:
                     steps = steps[1:]  # the previous run() call ended with this step's sample: not twice
                 if len(steps):
-                    buf = cases_from_lanes(rec._buf.to_numpy(), self.n_cases)
                     idx = (steps - step0) // rec.every
-                    rec._data.append(buf[:, idx, :])
-                    rec._t.append(self._t + (steps - step0) * dt)
+                    rec.append(self._t + (steps - step0) * dt, samples()[:, idx, :])
             self._step += k
             self._t += k * dt
             done += k
@@ -811,6 +932,20 @@ class ExplicitSolver:
             rec.labels = [f"node {int(self.model.node_ids[n])} {_code_name(c)}" for n, c in rec.channels]
         return ExplicitResult(final, self.recorders, insts, dt, n_steps, wall,
                               n_steps * self.n_cases / max(wall, 1e-12), dict(self.info))
+
+    def energy_history(self) -> tuple[np.ndarray, np.ndarray]:
+        """The energy account's samples since the last :meth:`set_state`: times (n,) s and (C, n, N_ENERGY)
+        values (J): kinetic energy, damping dissipation, internal work, dead-load work, plug-in work per
+        DOF (ux .. rz), the works accumulated from the state set (``energy_every`` > 0 only)."""
+        if not self.energy_every:
+            raise ValueError("the energy account is off: build the solver with energy_every > 0 steps")
+        return self._energy.t, self._energy.data
+
+    def energy_balance(self, t1: float | None = None, t2: float | None = None) -> EnergyBalance:
+        """The energy account of every case between the samples nearest ``t1`` and ``t2`` (s; default the
+        first and the last sample): :class:`EnergyBalance`."""
+        t, e = self.energy_history()
+        return energy_balance_of(t, e, t1, t2)
 
     def instabilities(self, dt: float | None = None) -> list:
         """Cases stopped so far (see :class:`Instability`)."""
@@ -831,14 +966,17 @@ class ExplicitSolver:
         self.program.destroy()
 
 
-_RESTART_FIELDS = ("u", "R", "v", "w", "q", "qd", "fprev", "kq_prev", "fdamp", "alive", "fail_step", "fail_node")
+_RESTART_FIELDS = ("u", "R", "v", "w", "q", "qd", "fprev", "kq_prev", "fdamp", "alive", "fail_step", "fail_node",
+                   "eacc", "eaero", "fse")
 """Device fields that :meth:`ExplicitSolver.checkpoint` saves as they are (where they exist): the state in
 the solver's own variables (body-frame angular velocity, or ``q``/``qd`` of the constant geometries: the
-conversion to an :class:`ExplicitState` and back is exact only to round-off), the damping memory and the
-instability status."""
+conversion to an :class:`ExplicitState` and back is exact only to round-off), the damping memory, the
+instability status and the energy account's accumulators (and the step channels of the last step)."""
 
 
 def _code_name(c: int) -> str:
+    if c >= STEP_CODE0:
+        return STEP_CHANNELS[c - STEP_CODE0]
     return DOF_NAMES[c] if c < 6 else Recorder._VEL[c - 6]
 
 

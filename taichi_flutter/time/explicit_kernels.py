@@ -44,6 +44,15 @@ from ..fem.beam import (
     lane_generic,
 )
 from ..fem.truss import g_truss_force
+from .. import conventions as cv
+from .explicit_plugins import cases_from_lanes
+
+_SL, _DL = cv.AERO_LOADS["L"]
+_SD, _DD = cv.AERO_LOADS["D"]
+_SM, _DM = cv.AERO_LOADS["M"]
+_SH, _DH = cv.AERO_KINEMATICS["h"]
+_SP, _DP = cv.AERO_KINEMATICS["p"]
+_SA, _DA = cv.AERO_KINEMATICS["alpha"]
 
 PAD = 512
 """Iterations of the padded outer loop per case block (the CPU backend's parallel chunk size)."""
@@ -56,6 +65,14 @@ elements and blocks x nodes (GPU). Same item functions, same arithmetic: bitwise
 
 CHUNKS_PER_THREAD = 4
 """Cooperative layout: work items per thread and phase (elements, nodes) of a step (load balance)."""
+
+STEP_CODE0 = 12
+"""Recorder channel code of the first step channel (plug-in lift, drag, moment, then the mid-step h', p',
+alpha' of the last completed step; codes 0-5 displacements, 6-11 velocities)."""
+
+N_ENERGY = 10
+"""Channels of the energy account per case and sample: kinetic energy, work dissipated by structural damping,
+work of the internal forces, work of the dead loads, then the plug-ins' work on each of the 6 DOFs (J)."""
 
 NO_FAILURE = 2**30
 """``fail_cand`` of a lane without a failing node in the current step."""
@@ -155,7 +172,8 @@ class ExplicitProgram:
 
     def __init__(self, plan: dict, n_blocks: int, lanes: int, geometry: str, with_beta: bool, plugins,
                  recorders, assembly: str = "gather", bound: float = 1e3, omega_bound: float = 1e4,
-                 lowpass: bool = False, layout: str = "blocks", n_threads: int = 1):
+                 lowpass: bool = False, layout: str = "blocks", n_threads: int = 1, energy_every: int = 0,
+                 energy_samples: int = 0):
         self.plan = plan
         self.B = int(n_blocks)
         self.W = int(lanes)
@@ -171,6 +189,11 @@ class ExplicitProgram:
         self.n_threads = max(int(n_threads), 1)
         self.plugins = list(plugins)
         self.recorders = list(recorders)
+        # energy account (docs/explicit-solver.md, "Energy"): per-node accumulators every step, summed over
+        # the nodes every ``energy_every`` steps into a buffer of ``energy_samples`` samples per chunk
+        self.energy_every = int(energy_every)
+        self.energy_samples = int(energy_samples)
+        self.step_channels = any(c >= STEP_CODE0 for rec in self.recorders for _, c in rec.channels)
         self.assembly = assembly
         self.bound = float(bound)
         self.omega_bound = float(omega_bound)
@@ -266,14 +289,23 @@ class ExplicitProgram:
             else:
                 self.facc = self._lanes("facc", (B, N, 6))
         self.has_plugin = self._scalar("has_plugin", (N,), i32)
+        self.plugin_map = []  # per plug-in: node index -> index into plugin.nodes, or -1
         for k, pl in enumerate(self.plugins):
-            pl._node_map = self._scalar(f"plugin{k}_map", (N,), i32)
+            self.plugin_map.append(self._scalar(f"plugin{k}_map", (N,), i32))
             pl.allocate(self._fb, B, self.W)
             self.bytes[f"plugin{k}_state"] = pl.state_bytes(B, self.W)
+        self.rec_node, self.rec_dof, self.rec_buf = [], [], []  # per recorder: channels and sample buffer
         for k, rec in enumerate(self.recorders):
-            rec._ch_node = self._scalar(f"rec{k}_node", (len(rec.channels),), i32)
-            rec._ch_dof = self._scalar(f"rec{k}_dof", (len(rec.channels),), i32)
-            rec._buf = self._lanes(f"rec{k}_buffer", (B, rec.samples_per_chunk, len(rec.channels)))
+            self.rec_node.append(self._scalar(f"rec{k}_node", (len(rec.channels),), i32))
+            self.rec_dof.append(self._scalar(f"rec{k}_dof", (len(rec.channels),), i32))
+            self.rec_buf.append(self._lanes(f"rec{k}_buffer", (B, rec.samples_per_chunk, len(rec.channels))))
+        if self.step_channels:  # plug-in force and mid-step velocity of the last step (L, D, M, h', p', alpha')
+            self.fse = self._lanes("fse", (B, N, 6))
+        if self.energy_every:
+            self.m6 = self._scalar("m6", (N, 6, 6))  # nodal (cluster) mass in the frame of the velocities
+            self.eacc = self._lanes("eacc", (B, N, 3))  # work of damping (dissipated), internal, dead loads
+            self.eaero = self._lanes("eaero", (B, N, 6))  # work of the plug-in forces per DOF
+            self.ebuf = self._lanes("energy_buffer", (B, max(self.energy_samples, 1), N_ENERGY))
 
     def _fill(self):
         p = self.plan
@@ -320,14 +352,26 @@ class ExplicitProgram:
         for pl in self.plugins:
             hp[np.asarray(pl.nodes)] = 1
         self.has_plugin.from_numpy(hp)
-        for pl in self.plugins:
+        for pl, pmap in zip(self.plugins, self.plugin_map):
             m = -np.ones(self.N, np.int32)
             m[np.asarray(pl.nodes)] = np.arange(len(pl.nodes))
-            pl._node_map.from_numpy(m)
+            pmap.from_numpy(m)
             pl.initialise()
-        for rec in self.recorders:
-            rec._ch_node.from_numpy(np.array([c[0] for c in rec.channels], np.int32))
-            rec._ch_dof.from_numpy(np.array([c[1] for c in rec.channels], np.int32))
+        for rec, node, dof in zip(self.recorders, self.rec_node, self.rec_dof):
+            node.from_numpy(np.array([c[0] for c in rec.channels], np.int32))
+            dof.from_numpy(np.array([c[1] for c in rec.channels], np.int32))
+        if self.energy_every:
+            m6 = np.array(p["m6"], dtype=np.float64)
+            m6[p["kind"] == 2] = 0.0  # slaves: their mass is in the master's cluster
+            put(self.m6, m6)
+
+    def recorder_samples(self, k: int, n_cases: int) -> np.ndarray:
+        """(C, samples_per_chunk, n_channels) sample buffer of recorder ``k`` after a launch."""
+        return cases_from_lanes(self.rec_buf[k].to_numpy(), n_cases)
+
+    def energy_samples_of(self, n_cases: int) -> np.ndarray:
+        """(C, energy_samples, N_ENERGY) buffer of the energy account after a launch."""
+        return cases_from_lanes(self.ebuf.to_numpy(), n_cases)
 
     def destroy(self):
         if self._tree is not None:
@@ -343,6 +387,8 @@ class ExplicitProgram:
         linear, with_beta, gather = self.linear, self.with_beta, self.assembly == "gather"
         plugins, recorders = self.plugins, self.recorders
         bound, wbound2 = self.bound, self.omega_bound ** 2
+        energy, step_channels = self.energy_every > 0, self.step_channels
+        energy_every = max(self.energy_every, 1)
         prog = self
 
         def zero():
@@ -554,6 +600,46 @@ class ExplicitProgram:
             return fb
 
         @ti.func
+        def mass_times(n, x: ti.template()):
+            """Nodal (cluster) mass times a 6-tuple (energy account)."""
+            return g_m6v([[prog.m6[n, i, j] for j in ti.static(range(6))] for i in ti.static(range(6))], x)
+
+        @ti.func
+        def account(b, n, hd, alpha, vm: ti.template(), fi: ti.template(), fe: ti.template(), fd: ti.template(),
+                    fa: ti.template(), u_old: ti.template(), u_mid: ti.template()):
+            """Energy account of node n over one step (docs/explicit-solver.md, "Energy"): the work ``hd f .
+            v_mid`` of the internal (fi), dead-load (fe), stiffness-damping (fd) and plug-in (fa) forces with
+            the mid-step velocity ``vm`` (spatial), and that of the mass-proportional damping ``alpha M
+            u_old . u_mid`` (velocities in the frame of the nodal mass: body frame for unconstrained nodes of
+            large deformation); step channels: the plug-in force and velocity of this step."""
+            if ti.static(energy):
+                md = mass_times(n, u_old)
+                wd = alpha * (md[0] * u_mid[0])
+                wi = fi[0] * vm[0]
+                we = fe[0] * vm[0]
+                for i in ti.static(range(1, 6)):
+                    wd += alpha * (md[i] * u_mid[i])
+                    wi += fi[i] * vm[i]
+                    we += fe[i] * vm[i]
+                for i in ti.static(range(6)):
+                    wd += fd[i] * vm[i]
+                prog.eacc[b, n, 0] = prog.eacc[b, n, 0] + hd * wd
+                prog.eacc[b, n, 1] = prog.eacc[b, n, 1] + hd * wi
+                prog.eacc[b, n, 2] = prog.eacc[b, n, 2] + hd * we
+                if ti.static(len(plugins) > 0):
+                    if prog.has_plugin[n] != 0:
+                        for i in ti.static(range(6)):
+                            prog.eaero[b, n, i] = prog.eaero[b, n, i] + hd * (fa[i] * vm[i])
+            if ti.static(step_channels):
+                if prog.has_plugin[n] != 0:
+                    prog.fse[b, n, 0] = _SL * fa[_DL]
+                    prog.fse[b, n, 1] = _SD * fa[_DD]
+                    prog.fse[b, n, 2] = _SM * fa[_DM]
+                    prog.fse[b, n, 3] = _SH * vm[_DH]
+                    prog.fse[b, n, 4] = _SP * vm[_DP]
+                    prog.fse[b, n, 5] = _SA * vm[_DA]
+
+        @ti.func
         def settle(b, step):
             """After the node pass of a step: lanes marked by :func:`check` are stopped (``fail_step``,
             ``fail_node``), reset to the initial state and frozen."""
@@ -578,11 +664,21 @@ class ExplicitProgram:
                 u = _vars(load3(prog.u, b, n))
                 hd = h * dt * alive
                 for i in ti.static(range(3)):
-                    net = prog.fdead[n, i] + prog.fcorr[n, i] - f[i]
+                    fe = prog.fdead[n, i] + prog.fcorr[n, i]
+                    net = fe - f[i]
+                    fd = zero()
                     if ti.static(with_beta):
-                        net -= stiffness_damping(b, n, i, f[i], prog.fprev, beta, kappa, dt)
+                        fd = stiffness_damping(b, n, i, f[i], prog.fprev, beta, kappa, dt)
+                        net -= fd
+                    v_old = v[i]
                     v[i] += hd * (prog.minv[n, i, i] * net - alpha * v[i])
                     u[i] += dt * v[i]
+                    if ti.static(energy):  # diagonal mass, translations only
+                        vm = 0.5 * (v_old + v[i])
+                        m = prog.m6[n, i, i]
+                        prog.eacc[b, n, 0] = prog.eacc[b, n, 0] + hd * ((fd + alpha * m * v_old) * vm)
+                        prog.eacc[b, n, 1] = prog.eacc[b, n, 1] + hd * (f[i] * vm)
+                        prog.eacc[b, n, 2] = prog.eacc[b, n, 2] + hd * (fe * vm)
                 store3(prog.u, b, n, u)
                 store3(prog.v, b, n, v)
                 check(b, n, u, 0.0 * alive)
@@ -590,22 +686,29 @@ class ExplicitProgram:
                 Rm = load_R(b, n)
                 fi, fe = reduced_forces(b, n, Rm)
                 net = _vars([fe[i] - fi[i] for i in ti.static(range(6))])
+                fd = _vars([zero() for _ in ti.static(range(6))])
                 if ti.static(with_beta):
                     for i in ti.static(range(6)):
-                        net[i] -= stiffness_damping(b, n, i, fi[i], prog.fprev, beta, kappa, dt)
+                        fd[i] = stiffness_damping(b, n, i, fi[i], prog.fprev, beta, kappa, dt)
+                        net[i] -= fd[i]
+                fa = _vars([zero() for _ in ti.static(range(6))])
                 q = ti.Matrix.zero(ti.f64, 6, W)
                 qd = ti.Matrix.zero(ti.f64, 6, W)
                 if ti.static(len(plugins) > 0):
                     if prog.has_plugin[n] != 0:
                         q, qd = kinematics_large(b, n, Rm)
-                    for pl in ti.static(plugins):
-                        k = pl._node_map[n]
+                    for j, pl in ti.static(enumerate(plugins)):
+                        k = prog.plugin_map[j][n]
                         if k >= 0:
                             fp = pl.force(b, k, t, q, qd)
                             for i in ti.static(range(6)):
-                                net[i] += fp[i, :]
+                                fa[i] += fp[i, :]
+                    for i in ti.static(range(6)):
+                        net[i] += fa[i]
                 v = _vars(load3(prog.v, b, n))
                 om = _vars(load3(prog.w, b, n))
+                v0 = _vars(v)
+                om0 = _vars(om)
                 Rn = [_vars(row) for row in Rm]
                 hd = h * dt * alive
                 if kind == 0:  # unconstrained: body-frame Newton-Euler with the 6x6 rigid-cluster mass
@@ -636,6 +739,19 @@ class ExplicitProgram:
                         Rx = g_mm(g_exp_so3(inc, False), Rm)
                         for i, j in ti.static(ti.ndrange(3, 3)):
                             Rn[i][j] = Rx[i][j]
+                if ti.static(energy or step_channels):
+                    vmid = [0.5 * (v0[i] + v[i]) for i in ti.static(range(3))]
+                    omid = [0.5 * (om0[i] + om[i]) for i in ti.static(range(3))]
+                    if kind == 0:  # body frame: the mass acts on (R^T v, Omega); the forces' power is spatial
+                        ws = g_mv(Rm, omid)
+                        vb0 = g_mtv(Rm, v0)
+                        vbm = g_mtv(Rm, vmid)
+                        account(b, n, hd, alpha, (vmid[0], vmid[1], vmid[2], ws[0], ws[1], ws[2]), fi, fe, fd, fa,
+                                (vb0[0], vb0[1], vb0[2], om0[0], om0[1], om0[2]),
+                                (vbm[0], vbm[1], vbm[2], omid[0], omid[1], omid[2]))
+                    else:
+                        vm = (vmid[0], vmid[1], vmid[2], omid[0], omid[1], omid[2])
+                        account(b, n, hd, alpha, vm, fi, fe, fd, fa, (v0[0], v0[1], v0[2], om0[0], om0[1], om0[2]), vm)
                 u = _vars(load3(prog.u, b, n))
                 for i in ti.static(range(3)):
                     u[i] += dt * v[i]
@@ -646,8 +762,8 @@ class ExplicitProgram:
                 if ti.static(len(plugins) > 0):
                     if prog.has_plugin[n] != 0:
                         q1, qd1 = kinematics_large(b, n, Rn)
-                        for pl in ti.static(plugins):
-                            k = pl._node_map[n]
+                        for j, pl in ti.static(enumerate(plugins)):
+                            k = prog.plugin_map[j][n]
                             if k >= 0:
                                 pl.advance(b, k, t, dt, q, q1, qd1)
                 check(b, n, u, om[0] * om[0] + om[1] * om[1] + om[2] * om[2])
@@ -694,23 +810,33 @@ class ExplicitProgram:
                     for i in ti.static(range(6)):
                         for j in ti.static(range(6)):
                             kq[i] += prog.kb_val[k, i, j] * qm[j]
-                net = _vars([prog.fdead[n, i] + prog.fcorr[n, i] - prog.f0[n, i] - kq[i]
-                             for i in ti.static(range(6))])
+                fe = [prog.fdead[n, i] + prog.fcorr[n, i] + zero() for i in ti.static(range(6))]
+                fi = [prog.f0[n, i] + kq[i] for i in ti.static(range(6))]
+                net = _vars([fe[i] - fi[i] for i in ti.static(range(6))])
+                fd = _vars([zero() for _ in ti.static(range(6))])
                 if ti.static(with_beta):
                     for i in ti.static(range(6)):
-                        net[i] -= stiffness_damping(b, n, i, kq[i], prog.kq_prev, beta, kappa, dt)
+                        fd[i] = stiffness_damping(b, n, i, kq[i], prog.kq_prev, beta, kappa, dt)
+                        net[i] -= fd[i]
+                fa = _vars([zero() for _ in ti.static(range(6))])
                 if ti.static(len(plugins) > 0):
                     q, qd = kinematics_linear(b, n)
-                    for pl in ti.static(plugins):
-                        k = pl._node_map[n]
+                    for j, pl in ti.static(enumerate(plugins)):
+                        k = prog.plugin_map[j][n]
                         if k >= 0:
                             fp = pl.force(b, k, t, q, qd)
                             for i in ti.static(range(6)):
-                                net[i] += fp[i, :]
+                                fa[i] += fp[i, :]
+                    for i in ti.static(range(6)):
+                        net[i] += fa[i]
                 acc = g_m6v(minv6(n), net)
                 hd = h * dt * alive
+                qd0 = [prog.qd[b, n, i] for i in ti.static(range(6))]
                 for i in ti.static(range(6)):
-                    prog.qd[b, n, i] = prog.qd[b, n, i] + hd * (acc[i] - alpha * prog.qd[b, n, i])
+                    prog.qd[b, n, i] = qd0[i] + hd * (acc[i] - alpha * qd0[i])
+                if ti.static(energy or step_channels):
+                    vm = [0.5 * (qd0[i] + prog.qd[b, n, i]) for i in ti.static(range(6))]
+                    account(b, n, hd, alpha, vm, fi, fe, fd, fa, qd0, vm)
 
         @ti.func
         def node_linear_position(b, n, t, dt):
@@ -721,8 +847,8 @@ class ExplicitProgram:
                     prog.q[b, n, i] = prog.q[b, n, i] + dt * prog.qd[b, n, i]
                 if ti.static(len(plugins) > 0):
                     q1, qd1 = kinematics_linear(b, n)
-                    for pl in ti.static(plugins):
-                        k = pl._node_map[n]
+                    for j, pl in ti.static(enumerate(plugins)):
+                        k = prog.plugin_map[j][n]
                         if k >= 0:
                             pl.advance(b, k, t, dt, q_old, q1, qd1)
                 x = (prog.q[b, n, 0], prog.q[b, n, 1], prog.q[b, n, 2])
@@ -758,7 +884,10 @@ class ExplicitProgram:
         @ti.func
         def channel_value(b, n, dof):
             val = zero()
-            if ti.static(linear):
+            if dof >= STEP_CODE0:
+                if ti.static(step_channels):
+                    val = prog.fse[b, n, dof - STEP_CODE0]
+            elif ti.static(linear):
                 if dof < 3:
                     val = prog.u0[n, dof] + prog.q[b, n, dof]
                 elif dof < 6:
@@ -780,12 +909,57 @@ class ExplicitProgram:
             return val
 
         @ti.func
+        def kinetic_energy(b, n):
+            """Kinetic energy of node n (with its rigid-link slaves) at the last half step: ``U^T M U / 2``,
+            U = (R^T v, Omega) for an unconstrained node of large deformation, (v, omega) otherwise."""
+            u6 = _vars([zero() for _ in ti.static(range(6))])
+            if ti.static(linear):
+                for i in ti.static(range(6)):
+                    u6[i] = prog.qd[b, n, i]
+            else:
+                v = load3(prog.v, b, n)
+                om = load3(prog.w, b, n)
+                if prog.kind[n] == 0:
+                    vb = g_mtv(load_R(b, n), v)
+                    for i in ti.static(range(3)):
+                        u6[i] = vb[i]
+                else:
+                    for i in ti.static(range(3)):
+                        u6[i] = v[i]
+                for i in ti.static(range(3)):
+                    u6[3 + i] = om[i]
+            mu = mass_times(n, u6)
+            e = mu[0] * u6[0]
+            for i in ti.static(range(1, 6)):
+                e += mu[i] * u6[i]
+            return 0.5 * e
+
+        @ti.func
+        def record_energy(b, s):
+            """Sample s of the energy account of block b: node sums in node order (deterministic)."""
+            tot = _vars([zero() for _ in ti.static(range(N_ENERGY))])
+            for n in range(N):
+                if prog.kind[n] != 2:
+                    tot[0] += kinetic_energy(b, n)
+                    for i in ti.static(range(3)):
+                        tot[1 + i] += prog.eacc[b, n, i]
+                    if ti.static(len(plugins) > 0):
+                        if prog.has_plugin[n] != 0:
+                            for i in ti.static(range(6)):
+                                tot[4 + i] += prog.eaero[b, n, i]
+            for i in ti.static(range(N_ENERGY)):
+                prog.ebuf[b, s, i] = tot[i]
+
+        @ti.func
         def record(b, step, chunk0):
-            for rec in ti.static(recorders):
-                if step % rec.every == 0:
-                    s = (step - chunk0) // rec.every
-                    for c in range(ti.static(len(rec.channels))):
-                        rec._buf[b, s, c] = channel_value(b, rec._ch_node[c], rec._ch_dof[c])
+            for k in ti.static(range(len(recorders))):
+                if step % ti.static(recorders[k].every) == 0:
+                    s = (step - chunk0) // ti.static(recorders[k].every)
+                    for c in range(ti.static(len(recorders[k].channels))):
+                        prog.rec_buf[k][b, s, c] = channel_value(b, prog.rec_node[k][c], prog.rec_dof[k][c])
+            if ti.static(energy):
+                if step % energy_every == 0:
+                    record_energy(b, (step - chunk0) // energy_every)
 
         # ---------------- kernels ----------------
         nodes = nodes_linear if linear else nodes_large
@@ -793,7 +967,7 @@ class ExplicitProgram:
 
         node_velocity = node_linear_velocity if linear else node_large  # first (or only) node pass
         NT = self.n_threads
-        REC = 1 if len(recorders) > 0 else 0
+        REC = 1 if len(recorders) > 0 or energy else 0
         EA = 0 if linear else CHUNKS_PER_THREAD * NT  # element items of a step
         NB = CHUNKS_PER_THREAD * NT  # node items of a step (per node pass)
         A_END = REC + EA  # phase A: record + elements; phase N1: nodes (velocity); N2: positions (linear)
@@ -813,7 +987,7 @@ class ExplicitProgram:
                     kappa = prog.kappa[b]
                     for s in range(n_steps):
                         step = step0 + s
-                        if ti.static(len(recorders) > 0):
+                        if ti.static(len(recorders) > 0 or energy):
                             record(b, step, chunk0)
                         if ti.static(not linear):
                             elements(b)
@@ -822,7 +996,7 @@ class ExplicitProgram:
                             h = 0.5
                         nodes(b, step, t0 + s * dt, dt, h, alpha, beta, kappa)
                         settle(b, step)
-                    if ti.static(len(recorders) > 0):
+                    if ti.static(len(recorders) > 0 or energy):
                         if record_end != 0:
                             record(b, step0 + n_steps, chunk0)
 
@@ -898,7 +1072,7 @@ class ExplicitProgram:
         @ti.kernel
         def step_parallel(s: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32, chunk0: ti.i32):
             """``parallel`` layout (GPU): one step, loops over blocks x elements and blocks x nodes."""
-            if ti.static(len(recorders) > 0):
+            if ti.static(len(recorders) > 0 or energy):
                 for b in range(B):
                     record(b, step0 + s, chunk0)
             if ti.static(not linear and E > 0):

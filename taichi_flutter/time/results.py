@@ -32,7 +32,8 @@ FORMAT = "taichi-flutter-results"
 FORMAT_VERSION = 1
 
 DOF_UNITS = {"ux": "m", "uy": "m", "uz": "m", "rx": "rad", "ry": "rad", "rz": "rad",
-             "vx": "m/s", "vy": "m/s", "vz": "m/s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s"}
+             "vx": "m/s", "vy": "m/s", "vz": "m/s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s",
+             "lift": "N", "drag": "N", "moment": "N m", "hdot": "m/s", "pdot": "m/s", "alphadot": "rad/s"}
 DOF_MEANING = ("ux uy uz: displacement from the reference geometry (m); rx ry rz: components of the rotation "
                "vector log(R) from the reference (rad); vx vy vz: velocity (m/s); wx wy wz: spatial angular "
                "velocity (rad/s); velocities at the half step before the sample (central differences)")

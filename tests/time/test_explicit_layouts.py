@@ -22,8 +22,9 @@ def cable_model():
 
 @pytest.mark.parametrize("geometry", ["large-deformation", "stress-stiffening"])
 def test_layouts_are_bitwise_equal(cable_model, geometry):
-    """Same final state, recorder samples and instability report (a case pushed off by a huge load) in
-    every layout, with low-pass stiffness damping (per-case coefficients) and a nodal-force plug-in.
+    """Same final state, recorder samples (step channels of the plug-in force included), energy account (to
+    1e-12 of its largest value across kernels, bitwise across thread counts) and instability report (a case pushed off by a huge load) in every layout, with low-pass stiffness damping
+    (per-case coefficients) and a nodal-force plug-in.
 
     ``cooperative`` on 1 and on 2 threads and ``parallel`` are bitwise equal (``array_equal``: the same
     operations in the same order). ``blocks`` (today's thread-per-block path) agrees to 1e-10 of the
@@ -40,24 +41,31 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
     F[2, 0, 2] = 1e12  # case 2 leaves the bound
     out = {}
     for layout, threads in (("blocks", 1), ("cooperative", 1), ("cooperative", 2), ("parallel", 2)):
-        rec = Recorder([node], ("uz", "rx", "vz"), every=7)
+        rec = Recorder([node], ("uz", "rx", "vz", "lift", "hdot"), every=7)
         solver = ExplicitSolver(system, C, geometry, load_case="dead", rayleigh=([0.05, 0.1, 0.05], [1e-3, 2e-3, 1e-3]),
                                 plugins=[ConstantNodalForce([node], F)], recorders=[rec], bound=5.0, layout=layout,
-                                threads=threads)
+                                threads=threads, energy_every=5)
         assert solver.layout == layout
         dt = solver.resolve_dt("auto")
         res = solver.run(500, dt, state=solver.initial_state(mode=0, amplitude=0.05))
-        out[layout, threads] = (res.state.u, res.state.R, res.state.v, rec.data, [(i.case, i.step, i.node) for i in res.instabilities])
+        out[layout, threads] = (res.state.u, res.state.R, res.state.v, rec.data, [(i.case, i.step, i.node) for i in res.instabilities],
+                                solver.energy_history()[1][:2])
         assert len(res.instabilities) == 1 and res.instabilities[0].case == 2
     ref = out["cooperative", 1]
     for key in (("cooperative", 2), ("parallel", 2)):
         for a, b in zip(ref[:4], out[key][:4]):
             assert np.array_equal(a, b), key
         assert ref[4] == out[key][4]
+        # the energy account does not feed back into the state: its node sums are bitwise equal across
+        # thread counts, and across kernels to round-off (LLVM's FMA contraction differs per kernel, above)
+        np.testing.assert_allclose(ref[5], out[key][5], rtol=0, atol=1e-12 * np.abs(ref[5]).max())
+        if key[0] == "cooperative":
+            assert np.array_equal(ref[5], out[key][5]), key
     scale = np.abs(ref[0]).max()
     for a, b in zip(ref[:4], out["blocks", 1][:4]):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(scale, np.abs(a).max()))
     assert ref[4] == out["blocks", 1][4]
+    np.testing.assert_allclose(ref[5], out["blocks", 1][5], rtol=0, atol=1e-10 * np.abs(ref[5]).max())
 
 
 def test_auto_layout(cable_model):
