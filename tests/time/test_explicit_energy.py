@@ -126,3 +126,54 @@ def _rotation_vectors(R):
 
     return rotations.np_log_so3(R)
 
+
+def _small_suspension_run(geometry, speeds, dampings, duration, amplitude_deg):
+    """models/small_suspension with the shipped RF (live tracker), started in its first torsional mode."""
+    from taichi_flutter.model.toml_io import load_model
+    from taichi_flutter.runs.recorders import deck_nodes
+    from taichi_flutter.study.runner import load_rf
+    from taichi_flutter.time.self_excited import SelfExcitedForces
+    from tests.helpers.paths import SMALL_MODEL, SYNTHETIC_RF
+
+    model = load_model(str(SMALL_MODEL))
+    rf = load_rf(str(SYNTHETIC_RF), log=lambda s: None)
+    deck = deck_nodes(model)
+    modes = ExplicitSolver(model, 1, geometry, load_case="dead").modes(12)
+    jt = int(np.argmax([abs(s[deck, 3]).max() / max(abs(s[deck, 2]).max(), 1e-30) for s in modes.shapes]))
+    amp = np.deg2rad(amplitude_deg)
+    pl = SelfExcitedForces(model, rf, speeds, initial_amplitude=amp)
+    solver = ExplicitSolver(model, len(speeds), geometry, load_case="dead", plugins=[pl], energy_every=100,
+                            damping=(np.asarray(dampings), modes.omega[0], modes.omega[jt]))
+    solver.run(int(duration / solver.resolve_dt("auto")), "auto",
+               state=solver.initial_state(mode=jt, amplitude=amp, mode_dof="rx", modes=modes))
+    return solver
+
+
+@pytest.mark.parametrize("geometry", ["stress-stiffening", "large-deformation"])
+def test_small_suspension_balance_while_growing(geometry):
+    """models/small_suspension with the RF forces (live tracker) at 95 and 105 m/s (above its flutter speed,
+    undamped and 0.3 %), from 3 deg of torsion in its first torsional mode: over the growth of the first
+    5 s (to ~20 deg) ``|W_aero - D - dE|`` is within 1 % of the sum of the absolute per-DOF aerodynamic works
+    (the issue's requirement). Measured: stress stiffening ~1e-12 (the discrete identity is exact for a
+    constant tangent: round-off), large deformation ~1e-6 (the body-frame gyroscopic/centripetal terms
+    and the turn of the rigid clusters' frame between steps, second order in omega dt)."""
+    solver = _small_suspension_run(geometry, [95.0, 95.0, 105.0, 105.0], [0.0, 0.003, 0.0, 0.003], 5.0, 3.0)
+    eb = solver.energy_balance(0.5, 5.0)
+    assert not solver.instabilities()
+    assert np.all(np.abs(eb.aero_work) > 0) and np.all(eb.kinetic_change != 0)
+    assert np.all(eb.relative_error() <= 0.01), eb.relative_error()
+    solver.close()
+
+
+@pytest.mark.slow  # 60 s of small_suspension in large deformation, 4 cases: ~4-6 min on the shared 2 cores
+def test_small_suspension_balance_at_lco():
+    """As above in large deformation over 60 s with 0.3 % damping: the 95 and 105 m/s cases grow to ~20 deg
+    and settle to an LCO of ~2.9 / ~5.7 deg (measured: the last third's amplitude changes by < 10 % per
+    10 s); over the last 20 s (the settled LCO, where the wind's work and the damping's nearly cancel)
+    the balance is within 1 % of the absolute aerodynamic works (measured ~1e-6)."""
+    solver = _small_suspension_run("large-deformation", [95.0, 105.0], [0.003, 0.003], 60.0, 3.0)
+    eb = solver.energy_balance(40.0, 60.0)
+    assert not solver.instabilities()
+    assert np.all(eb.damping > 0) and np.all(eb.aero_work > 0)
+    assert np.all(eb.relative_error() <= 0.01), eb.relative_error()
+    solver.close()
