@@ -154,9 +154,12 @@ def test_small_suspension_balance_while_growing(geometry):
     """models/small_suspension with the RF forces (live tracker) at 95 and 105 m/s (above its flutter speed,
     undamped and 0.3 %), from 3 deg of torsion in its first torsional mode: over the growth of the first
     5 s (to ~20 deg) ``|W_aero - D - dE|`` is within 1 % of the sum of the absolute per-DOF aerodynamic works
-    (the issue's requirement). Measured: stress stiffening ~1e-12 (the discrete identity is exact for a
-    constant tangent: round-off), large deformation ~1e-6 (the body-frame gyroscopic/centripetal terms
-    and the turn of the rigid clusters' frame between steps, second order in omega dt)."""
+    (the issue's requirement). Measured: stress stiffening 3e-14 to 1.2e-13 (the discrete identity is exact
+    for a constant tangent: round-off); large deformation 1.4e-4 (0.3 %) and 3.8e-3 (undamped): the
+    linear mode's shape imposed with exact rotations strains the cables to second order, ~5e10 J go into
+    fast cable and hanger motion, and the body-frame gyroscopic/centripetal terms and the turn of the rigid
+    clusters' frame between steps (not in the identity, second order in omega dt) grow with it; at the
+    settled LCO below it is ~1e-6."""
     solver = _small_suspension_run(geometry, [95.0, 95.0, 105.0, 105.0], [0.0, 0.003, 0.0, 0.003], 5.0, 3.0)
     eb = solver.energy_balance(0.5, 5.0)
     assert not solver.instabilities()
@@ -170,7 +173,8 @@ def test_small_suspension_balance_at_lco():
     """As above in large deformation over 60 s with 0.3 % damping: the 95 and 105 m/s cases grow to ~20 deg
     and settle to an LCO of ~2.9 / ~5.7 deg (measured: the last third's amplitude changes by < 10 % per
     10 s); over the last 20 s (the settled LCO, where the wind's work and the damping's nearly cancel)
-    the balance is within 1 % of the absolute aerodynamic works (measured ~1e-6)."""
+    the balance is within 1 % of the absolute aerodynamic works (measured 7.5e-7 / 8.5e-7 over 42-60 s,
+    wind 3.0e6 / 8.8e6 J against damping 6.3e7 / 6.9e7 J)."""
     solver = _small_suspension_run("large-deformation", [95.0, 105.0], [0.003, 0.003], 60.0, 3.0)
     eb = solver.energy_balance(40.0, 60.0)
     assert not solver.instabilities()
