@@ -7,32 +7,32 @@ Eqs. 40-41, Fig. 30), on models/paper_1650m with the shipped synthetic truss RF.
 What it does
 ------------
 Reads the paper's study (``paper_study.load_or_run``) and, at ``--speed`` (default 40 m/s, this model's
-counterpart of the paper's 32 m/s case 4, see harmonic_components.py), for each geometry replays the
-self-excited forces from the recorded deck motion with the RF model's NumPy reference at the per-node
-stable amplitudes (``study.postprocess.aerodynamic_work`` -> ``self_excited_history``: the lag states
-advanced between the deck recorder's samples), splits the deck's alpha and h into components 0..5 f0
-(``analysis.harmonics.harmonic_components``) and integrates the moment's work on each torsional component
-and the lift's work on each vertical component over consecutive periods T_n = 1/f0 and over the span
-with the nodes' tributary lengths (``analysis.work.component_work``): W_alpha_i and W_h_i of Eqs. 40-41,
-per period t_n (Fig. 30), and their mean over the interior periods (10 periods from each end of the
-record: the replay's lag states start at zero and the filters ring at the ends, on components 1e-4 the
-size of f0 for longer than the 5 trimmed cycles; the study's ``mean_work_J``, over every valid period,
-is kept in the JSON). Positive = the wind feeds the component. ``--all-speeds`` does the same at every
+counterpart of the paper's 32 m/s case 4, see harmonic_components.py), for each geometry takes the
+self-excited forces the explicit solver applied to every deck node and the mid-step velocities of the
+same steps (the study's ``deck_forces`` recorder: no replay; ``study.postprocess.aerodynamic_work``),
+splits the velocities h', p', alpha' into components 0..5 f0 (``analysis.harmonics.harmonic_components``)
+and sums the moment's work on each torsional component, the lift's on each vertical and the drag's on each
+lateral one over consecutive periods T_n = 1/f0 and over the deck nodes (the nodal forces include the
+tributary lengths: ``analysis.work.component_work``): W_alpha_i and W_h_i of Eqs. 40-41, per period t_n
+(Fig. 30), and their mean over the interior periods (10 periods from each end of the record: the filters
+ring at the ends, on components 1e-4 the size of f0, for longer than the 5 trimmed cycles; the study's
+``mean_work_J``, over every valid period, is kept in the JSON). Positive = the wind feeds the component.
+The solver's energy account over the same periods (``energy_balance``: wind, damping, energy change and
+the residual, docs/explicit-solver.md "Energy") is the check: the works' sum over the components is the
+wind's net work, which balances the damping and the change of energy. ``--all-speeds`` does the same at every
 oscillating speed of ``--damping`` (the mean work per component against speed).
 
 Accuracy: the deck is recorded at >= 12 samples per f0 cycle (5 Hz here: 27 per cycle, 5.5 per 5 f0
-cycle); the velocities are 4th-order differences of the components (``analysis.work.derivative``: error
-~ (omega dt)^4 / 30, ~1 % at 5 f0), and the replayed forces hold each node's amplitude at its stable
-value, so the super-harmonic works are estimates to a few per cent.
+cycle); the forces and velocities are exact at the samples, the work integral over a period is the
+trapezoid of their product (at 5.5 samples per 5 f0 cycle the power of that component is resolved only
+to ~10 %; its sign is not affected).
 
 JSON: per geometry the mean work per component (J per cycle over the span) and its sign, for moment on
-alpha and lift on h, the per-period series (t_n, W) plotted, their standard deviation over the periods
-and whether each sign is resolved against that scatter (|mean| > 3 std / sqrt(n)), and with
-``--all-speeds`` the means per speed. At a settled LCO without structural damping the works on all
-components must sum to ~0 over a cycle (the drag does no work here: the RF set has no drag terms); what
-remains is the replay's error, the scale against which a sign is worth reading.
+alpha, lift on h and drag on p, the per-period series (t_n, W) plotted, their standard deviation over the
+periods and whether each sign is resolved against that scatter (|mean| > 3 std / sqrt(n)), the energy
+balance, and with ``--all-speeds`` the means per speed.
 
-Cost: ~5-10 s per case (the force replay).
+Cost: ~1 s per case.
 
 Output (``--out``): ``fig30_work_U<U>_xi<xi>.png`` (and ``work_vs_speed_xi<xi>.png``), ``aerodynamic_work.json``.
 """
@@ -47,7 +47,8 @@ import paper_study as ps
 from taichi_flutter.study import figures as fg
 
 NAME = "aerodynamic_work"
-KINDS = (("moment_on_alpha", "moment on torsion, W_alpha_i"), ("lift_on_h", "lift on vertical, W_h_i"))
+KINDS = (("moment_on_alpha", "moment on torsion, W_alpha_i"), ("lift_on_h", "lift on vertical, W_h_i"),
+         ("drag_on_p", "drag on lateral, W_p_i"))
 MARGIN_CYCLES = 10  # periods left out at each end of the record for the interior mean (see with_scatter)
 GEOM_LS = {"stress-stiffening": "--", "large-deformation": "-"}
 
@@ -56,17 +57,16 @@ def work_at(st, geom: str, U: float, xi: float) -> dict:
     from taichi_flutter.study.postprocess import aerodynamic_work
 
     e = st.entry(geom, U, xi)
-    return aerodynamic_work(st.runs[geom], st.case(geom, U, xi), e["frequency"], tuple(e["window_s"]), st.rf,
-                            st.model, st.deck_width, st.config.rho)
+    return aerodynamic_work(st.runs[geom], st.case(geom, U, xi), e["frequency"], tuple(e["window_s"]), st.model)
 
 
 def with_scatter(w: dict, f0: float, t_end: float) -> dict:
     """Adds, per kind, the mean over the *interior* periods (start >= MARGIN_CYCLES periods after the
-    record's start and end <= MARGIN_CYCLES before its end: away from the lag states' start-up of the
-    replay and from the band-pass filters' end ringing, which the valid interior of
+    record's start and end <= MARGIN_CYCLES before its end: away from the band-pass filters'
+    end ringing, which the valid interior of
     ``harmonic_components`` (5 cycles) does not remove from components 1e-4 the size of f0), its
     standard deviation over those periods and whether its sign is resolved against that scatter
-    (|mean| > 3 std / sqrt(n); a statistical check only: the replay's systematic error is not in it)."""
+    (|mean| > 3 std / sqrt(n))."""
     for kind, _ in KINDS:
         t = np.asarray(w[kind]["t_start_s"], dtype=float)
         W = np.asarray(w[kind]["span_work_J"], dtype=float)
@@ -85,9 +85,9 @@ def with_scatter(w: dict, f0: float, t_end: float) -> dict:
 def plot_fig30(out, works, U, xi, name, written):
     plt = fg._plt()
     cmap = plt.get_cmap("tab10")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4.3))
     for g, w in works.items():
-        for ax, (kind, title) in zip(axes[:2], KINDS):
+        for ax, (kind, title) in zip(axes[:3], KINDS):
             t, W = np.asarray(w[kind]["t_start_s"]), np.asarray(w[kind]["span_work_J"])
             for k, order in enumerate(w["orders"]):
                 if order == 0:
@@ -97,16 +97,16 @@ def plot_fig30(out, works, U, xi, name, written):
             if w[kind]["interior_periods"]:
                 ax.axvspan(*w[kind]["interior_periods"], color="0.9", zorder=0)
             ax.set_title(title + " (grey: the periods of the mean)", fontsize=9)
-    width = 0.8 / (2 * max(len(works), 1))
+    width = 0.8 / (len(KINDS) * max(len(works), 1))
     for j, (g, w) in enumerate(works.items()):
         o = np.array(w["orders"], dtype=float)
         color = fg.STYLE.get(g, ("k", "x"))[0]
-        for i, (kind, _) in enumerate(KINDS):
-            axes[2].bar(o - 0.4 + (2 * j + i + 0.5) * width, w[kind]["interior_mean_work_J"], width, color=color,
-                        alpha=1.0 if i == 0 else 0.45, label=f"{g}: {'moment on alpha' if i == 0 else 'lift on h'}")
-    axes[2].set_title("mean work per cycle over the span, interior periods (+ = the wind feeds it)", fontsize=9)
-    axes[2].set_xlabel("harmonic order i (component at i f0)")
-    for ax in axes[:2]:
+        for i, (kind, title) in enumerate(KINDS):
+            axes[3].bar(o - 0.4 + (len(KINDS) * j + i + 0.5) * width, w[kind]["interior_mean_work_J"], width,
+                        color=color, alpha=(1.0, 0.55, 0.25)[i], label=f"{g}: {title.split(',')[0]}")
+    axes[3].set_title("mean work per cycle over the span, interior periods (+ = the wind feeds it)", fontsize=9)
+    axes[3].set_xlabel("harmonic order i (component at i f0)")
+    for ax in axes[:3]:
         ax.set_xlabel("t_n (s, start of the period)")
     for ax in axes:
         ax.set_yscale("symlog", linthresh=1e3)
@@ -121,7 +121,7 @@ def plot_fig30(out, works, U, xi, name, written):
 def plot_vs_speed(out, per_speed, xi, name, written):
     plt = fg._plt()
     cmap = plt.get_cmap("tab10")
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(18, 4.2))
     for g, rows in per_speed.items():
         if not rows:
             continue
@@ -159,6 +159,12 @@ def main(argv=None):
                   + " (std over the periods " + " ".join(f"{v:.1e}" for v in w[kind]["std_over_periods_J"])
                   + f"; sign resolved {[int(v) for v in w[kind]['sign_resolved']]}); all valid periods "
                   + " ".join(f"{v:+.3e}" for v in w[kind]["mean_work_J"]))
+    for g, w in works.items():
+        eb = w.get("energy_balance")
+        if eb:
+            print(f"U = {U:g} m/s, {g:18s} energy balance {eb['window_s'][0]:.1f}-{eb['window_s'][1]:.1f} s: wind "
+                  f"{eb['aero_work_J']:+.4e} J, damping {eb['damping_J']:+.4e} J, energy change "
+                  f"{eb['energy_change_J']:+.4e} J, residual {eb['relative_error']:.2e} of the absolute works")
     if works:
         plot_fig30(out, works, U, xi, f"fig30_work_U{U:g}_xi{xi:g}.png", figures)
     payload = {"speed": U, "damping": xi, "units": "J per period T_n = 1/f0, integrated over the span",

@@ -14,7 +14,7 @@ import numpy as np
 
 from taichi_flutter.errors import UserError
 from taichi_flutter.runs.batch import Batch, n_steps_of, stability_of, state_bounds
-from taichi_flutter.runs.recorders import check_history_fits, make_recorder
+from taichi_flutter.runs.recorders import check_history_fits, deck_nodes, make_recorder
 from taichi_flutter.runs.results_builder import DriverResult, Timing, explicit_results
 
 
@@ -168,7 +168,8 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
     dt, sb = time_step(batch)  # before compiling: a refused dt fails fast
     n_steps = n_steps_of(spec, dt)
     specs = batch.recorder_specs
-    recorders = [make_recorder(s, model, dt, system.dofs.master_of, spec.where_recorder(s, k))
+    wind_nodes = deck_nodes(model) if spec.wind is not None else None  # where the self-excited forces act
+    recorders = [make_recorder(s, model, dt, system.dofs.master_of, spec.where_recorder(s, k), wind_nodes)
                  for k, s in enumerate(specs)]
     check_history_fits(guard, recorders, C, n_steps, out, spec)
     plugins = [_wind_plugin(batch)] if spec.wind is not None else []
@@ -202,6 +203,9 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
 
     bound, omega_bound = state_bounds(model)
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
+    step_every = [r.every for r in recorders if r.step_channels]
+    if step_every:  # the applied forces are recorded: the energy account at their rate (docs/results-file.md)
+        extra["energy_every"] = min(step_every)
     try:
         solver = ExplicitSolver(system, C, spec.geometry, load_case=batch.load_case, rayleigh=(alpha, beta),
                                 plugins=plugins, recorders=recorders, initial=batch.initial, arch=spec.arch,

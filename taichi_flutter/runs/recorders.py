@@ -14,8 +14,14 @@ import numpy as np
 
 from taichi_flutter.errors import UserError
 
-DOFS = ("ux", "uy", "uz", "rx", "ry", "rz", "vx", "vy", "vz", "wx", "wy", "wz")
-"""Recordable DOFs: displacements (translation, rotation vector) and velocities (translational, angular)."""
+DOFS = ("ux", "uy", "uz", "rx", "ry", "rz", "vx", "vy", "vz", "wx", "wy", "wz",
+        "lift", "drag", "moment", "hdot", "pdot", "alphadot")
+"""Recordable DOFs: displacements (translation, rotation vector), velocities (translational, angular) and, at
+the deck nodes of a run with wind, the step channels of the explicit solver (the self-excited force it applied
+and the mid-step velocity of the last step: :class:`taichi_flutter.time.explicit.Recorder`; a recorder with
+them also turns the solver's energy account on, sampled at its rate)."""
+STEP_DOFS = ("lift", "drag", "moment", "hdot", "pdot", "alphadot")
+"""The step channels of :data:`DOFS`."""
 ALL_DISPLACEMENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
 
 
@@ -92,13 +98,23 @@ def recorder_nodes(spec: RecorderSpec, model, where: str) -> list:
     return [ids[n] for n in wanted]
 
 
-def make_recorder(spec: RecorderSpec, model, dt: float, master_of, where: str):
-    """The solvers' recorder of ``spec`` at time step ``dt`` (an interval in seconds rounds to whole steps)."""
+def make_recorder(spec: RecorderSpec, model, dt: float, master_of, where: str, wind_nodes=None):
+    """The solvers' recorder of ``spec`` at time step ``dt`` (an interval in seconds rounds to whole steps);
+    ``wind_nodes``: the nodes with self-excited forces (None: no wind), where the step channels exist."""
     from taichi_flutter.time.explicit import Recorder
 
     nodes = recorder_nodes(spec, model, where)
+    step = [d for d in spec.dofs if d in STEP_DOFS]
+    if step:
+        if wind_nodes is None:
+            raise UserError(f"{where}: {'+'.join(step)} (the applied self-excited forces) need a run with wind "
+                            "(--rf and --speeds) in the explicit solver")
+        off = [int(model.node_ids[n]) for n in nodes if n not in set(int(k) for k in wind_nodes)]
+        if off:
+            raise UserError(f"{where}: {'+'.join(step)} exist at the deck nodes only (node {off[0]} has no "
+                            "self-excited force): use nodes=deck or nodes=mid")
     every = spec.every if isinstance(spec.every, int) else max(1, int(round(spec.every / dt)))
-    vel = [d for d in spec.dofs if d[0] in "vw"]
+    vel = [d for d in spec.dofs if d[0] in "vw" and d not in STEP_DOFS]
     if vel:
         slaves = [int(model.node_ids[n]) for n in nodes if master_of[n] >= 0]
         if slaves:

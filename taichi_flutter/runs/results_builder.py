@@ -176,6 +176,11 @@ def explicit_results(batch: Batch, solver, recorders, dt: float, n_steps: int, s
             entry["tracked_amplitude"] = np.asarray(pl.tracked_amplitude())
             entry["deck_node_id"] = batch.model.node_ids[pl.nodes].astype(np.int64)
             entry["units"] = {"tracked_amplitude": "rad (torsion) or m"}
+            if solver.energy_every:  # the solver's energy account of the run (these forces' work in it)
+                t_e, e = solver.energy_history()
+                entry["energy_account_t"] = t_e
+                entry["energy_account"] = e
+                entry["units"].update({"energy_account_t": "s", "energy_account": "J"})
         plugins.append(entry)
     recs = {r.name: recorder_data(r, batch.model, earlier=(earlier or {}).get(r.name)) for r in recorders}
     return _build(batch, attrs, cases, recs, failures, plugins)

@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_flutter.aero.timedomain import TimeDomainRF
 from taichi_flutter.analysis.amplitude import lco_extrapolation, stable_amplitude
 from taichi_flutter.analysis.harmonics import DEFAULT_TRIM_CYCLES, harmonic_components
 from taichi_flutter.analysis.spectra import fundamental_frequency, stft_amplitude, stft_parameters
-from taichi_flutter.analysis.work import component_work, derivative
-from taichi_flutter.model.deck import deck_arc_length, tributary_lengths
+from taichi_flutter.analysis.work import component_work
 
 H, P, ALPHA = 0, 1, 2
 ORDERS = (0, 1, 2, 3, 4, 5)
@@ -106,44 +104,67 @@ def spectrogram_window(run, f0: float) -> int:
     return int(stft_parameters(f0, 1.0 / (run.t_mid[1] - run.t_mid[0]))["nperseg"])
 
 
-def self_excited_history(rf, motion: np.ndarray, fs: float, U: float, B: float, rho: float, amplitude):
-    """Self-excited forces (T, n, 3) (L, D, M per unit span) of recorded deck motions (T, n, 3) with the RF
-    model at per-node amplitudes ``amplitude`` (n,) held fixed (the stable stage), replaying the lag states
-    with the exponential update between samples (:mod:`taichi_flutter.aero.timedomain`, the reference of
-    the solvers' Taichi code)."""
-    td = TimeDomainRF(rf)
-    T, n, _ = motion.shape
-    vel = derivative(motion, fs, axis=0)
-    acc = derivative(vel, fs, axis=0)
-    k, g1, _ = td.bracket(np.asarray(amplitude, dtype=float))
-    Uv = np.full(n, float(U))
-    Ma, Ca, Ka = td.matrices(k, g1, Uv, B, rho)
-    phi = np.zeros((n, td.n_states))
-    F = np.zeros((T, n, 3))
-    dt = 1.0 / fs
-    for i in range(T):
-        F[i] = (np.einsum("nij,nj->ni", Ma, acc[i]) + np.einsum("nij,nj->ni", Ca, vel[i])
-                + np.einsum("nij,nj->ni", Ka, motion[i]) + td.lag_force(phi, k, g1, Uv, B, rho))
-        if i + 1 < T:
-            phi = td.advance(phi, motion[i], motion[i + 1], Uv, B, dt)
-    return F
+#: the step channels of the study's ``deck_forces`` recorder (runs.recorders.STEP_DOFS): force, mid-step velocity
+_FORCE = {"lift": 0, "drag": 1, "moment": 2}
+_VELOCITY = {"h": 3, "p": 4, "alpha": 5}
+SIGN_SIGMAS = 3.0
+"""A component's sign is resolved when its mean work exceeds this many standard errors of the per-period works."""
+WORKS = (("lift_on_h", "lift", "h"), ("drag_on_p", "drag", "p"), ("moment_on_alpha", "moment", "alpha"))
+"""The works of Eqs. 40-41 (and the drag's on the lateral motion): (name, force, motion)."""
 
 
-def aerodynamic_work(run, case: int, f0: float, window, rf, model, B: float, rho: float) -> dict:
-    """Work per cycle of lift on the vertical and moment on the torsional harmonic components, integrated
-    over the span (Eqs. 40-41, Fig. 30), at one case; forces replayed from the recorded deck motion."""
-    fs = 1.0 / (run.t_deck[1] - run.t_deck[0])
-    motion = run.deck[case]
-    sd = stable_amplitude(motion[:, :, ALPHA], fs, f0, axis=0, n_cycles=_settle_cycles(run.t_deck[-1], f0))
-    F = self_excited_history(rf, motion, fs, float(run.speeds[case]), B, rho, np.abs(sd.amplitude))
-    lengths = tributary_lengths(deck_arc_length(model, run.deck_nodes))
-    out = {"speed": float(run.speeds[case]), "geometry": run.geometry, "orders": list(ORDERS),
-           "sampling_hz": fs}
-    for name, m, f in (("lift_on_h", H, 0), ("moment_on_alpha", ALPHA, 2)):
-        hc = harmonic_components(motion[:, :, m], fs, f0, ORDERS, axis=0, window=window)
-        cw = component_work(F[:, :, f], hc, lengths=lengths, node_axis=1)
-        out[name] = {"mean_work_J": cw.mean_work().tolist(), "sign": np.sign(cw.mean_work()).astype(int).tolist(),
-                     # per period T_n inside the filters' valid interior (Fig. 30): t_n (s), work (orders, n) J
-                     "t_start_s": cw.t_start[cw.valid].tolist(),
-                     "span_work_J": np.compress(cw.valid, cw.span_work, axis=1).tolist()}
+def energy_balance(run, case: int, window) -> dict:
+    """The solver's energy account of one case over ``window`` (s; the samples nearest its ends): the wind's
+    work ``aero_work_J``, the structural damping's ``damping_J``, the change of kinetic + strain energy
+    ``energy_change_J`` and ``relative_error`` = ``|W - D - dE|`` / the sum of the absolute works of lift,
+    drag and moment (docs/explicit-solver.md, "Energy")."""
+    from taichi_flutter.time.explicit import energy_balance_of
+
+    eb = energy_balance_of(run.energy_t, run.energy[case:case + 1], window[0], window[1])
+    return {"aero_work_J": float(eb.aero_work[0]), "damping_J": float(eb.damping[0]),
+            "energy_change_J": float(eb.energy_change[0]), "residual_J": float(eb.residual[0]),
+            "aero_scale_J": float(eb.aero_scale[0]), "relative_error": float(eb.relative_error()[0]),
+            "window_s": [eb.t1, eb.t2]}
+
+
+def aerodynamic_work(run, case: int, f0: float, window, model) -> dict:
+    """Work per period of lift on the vertical, drag on the lateral and moment on the torsional harmonic
+    components 0..5 f0, integrated over the span (Eqs. 40-41, Fig. 30), at one case, from the forces the
+    solver applied and the mid-step velocities of the same steps (``run.deck_forces``; no replay): the
+    velocity histories are decomposed (:func:`~taichi_flutter.analysis.harmonics.harmonic_components`;
+    differentiation commutes with the band-pass) and each component's work is the force times its velocity
+    (:func:`~taichi_flutter.analysis.work.component_work`). The forces are nodal (tributary length
+    included): the sum over the nodes is the span integral. Per component: the mean over the periods
+    inside the filters' valid interior, the per-period standard deviation, and ``sign_resolved`` (|mean| >
+    :data:`SIGN_SIGMAS` standard errors of the mean over the periods). ``energy_balance``: the solver's
+    account over the same periods."""
+    if run.deck_forces is None or run.energy is None:
+        raise ValueError(f"{run.geometry}: the run has no recorded self-excited forces (a results file written "
+                         "before they were recorded): rerun the batch")
+    fs = 1.0 / (run.t_forces[1] - run.t_forces[0])
+    rec = run.deck_forces[case]  # (T, n, 6)
+    t0 = float(run.t_forces[0])
+    win = (window[0] - t0, window[1] - t0)
+    out = {"speed": float(run.speeds[case]), "geometry": run.geometry, "orders": list(ORDERS), "sampling_hz": fs,
+           "source": "forces applied by the solver (step channels), no replay"}
+    total = None
+    for name, force, motion in WORKS:
+        vel = rec[:, :, _VELOCITY[motion]]
+        hc = harmonic_components(vel, fs, f0, ORDERS, axis=0, window=win)
+        cw = component_work(rec[:, :, _FORCE[force]], hc, velocity_components=hc.components,
+                            lengths=np.ones(vel.shape[1]), node_axis=1)
+        per = np.compress(cw.valid, cw.span_work, axis=1)  # (orders, periods) J
+        n = per.shape[1]
+        mean, std = per.mean(axis=1), per.std(axis=1, ddof=1) if n > 1 else np.full(len(ORDERS), np.inf)
+        out[name] = {"mean_work_J": mean.tolist(), "std_work_J": std.tolist(),
+                     "sign": np.sign(mean).astype(int).tolist(),
+                     "sign_resolved": (np.abs(mean) > SIGN_SIGMAS * std / np.sqrt(max(n, 1))).tolist(),
+                     "t_start_s": (cw.t_start[cw.valid] + t0).tolist(), "span_work_J": per.tolist()}
+        total = per if total is None else total + per
+    starts = out["moment_on_alpha"]["t_start_s"]
+    if starts:
+        t_end = starts[-1] + float(np.mean(np.diff(starts))) if len(starts) > 1 else starts[0] + 1.0 / f0
+        out["energy_balance"] = energy_balance(run, case, (starts[0], t_end))
+        out["sum_of_components_J"] = float(total.sum(axis=0).mean())
+        out["sum_of_abs_components_J"] = float(np.abs(total).sum(axis=0).mean())
     return out

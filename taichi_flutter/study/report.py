@@ -60,12 +60,15 @@ def claims(summary: dict) -> list[str]:
                        f"{min(ss[k]['h_mean_m'] for k in both):+.3g} to {max(ss[k]['h_mean_m'] for k in both):+.3g} m.")
     for geom, w in summary.get("work", {}).items():
         kj = lambda v: "[" + ", ".join(f"{x / 1e3:+.3g}" for x in v) + "]"  # noqa: E731
+        eb = w.get("energy_balance", {})
+        res = (f"; energy balance over the same periods: wind {eb['aero_work_J'] / 1e3:+.4g} kJ, damping "
+               f"{eb['damping_J'] / 1e3:+.4g} kJ, energy change {eb['energy_change_J'] / 1e3:+.4g} kJ, residual "
+               f"{eb['relative_error']:.2g} of the absolute works") if eb else ""
         out.append(f"{geom}, U = {w['speed']:g} m/s, aerodynamic work per cycle on the components 0..5 f0 "
-                   f"(kJ, + = the wind feeds it): moment on torsion {kj(w['moment_on_alpha']['mean_work_J'])}, "
-                   f"lift on vertical {kj(w['lift_on_h']['mean_work_J'])}; their sum "
-                   f"{(sum(w['moment_on_alpha']['mean_work_J']) + sum(w['lift_on_h']['mean_work_J'])) / 1e3:+.3g} kJ "
-                   "(at an undamped settled LCO the wind's net work is zero, drag on the lateral motion aside: the sum "
-                   "measures the error of forces replayed from the deck record).")
+                   f"(kJ, + = the wind feeds it; from the forces the solver applied): moment on torsion "
+                   f"{kj(w['moment_on_alpha']['mean_work_J'])}, lift on vertical {kj(w['lift_on_h']['mean_work_J'])}, "
+                   f"drag on lateral {kj(w['drag_on_p']['mean_work_J'])}; the sum over the components "
+                   f"{w.get('sum_of_components_J', float('nan')) / 1e3:+.3g} kJ per cycle{res}.")
     return out
 
 

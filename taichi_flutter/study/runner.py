@@ -169,8 +169,11 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, w
     fg.span_shapes(out, runs, analyses, case, x, fd_span, written)
     specs, harm = detail_spectra(runs, analyses, case, summary["warnings"])
     for geom, c in harm.items():
-        summary["work"][geom] = aerodynamic_work(runs[geom], case, c["frequency"], tuple(c["harmonic_window_s"]), rf,
-                                                 model, B, config.rho)
+        if runs[geom].deck_forces is None:
+            summary["warnings"].append(f"{geom}: no recorded self-excited forces in the batch files: no work")
+            continue
+        summary["work"][geom] = aerodynamic_work(runs[geom], case, c["frequency"], tuple(c["harmonic_window_s"]),
+                                                 model)
     if specs:
         fg.spectrograms(out, specs, written)
     if harm:

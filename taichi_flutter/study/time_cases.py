@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_flutter import conventions as cv
+from taichi_flutter.runs.recorders import STEP_DOFS
 from taichi_flutter.runs.spec import check_spec
 from taichi_flutter.time.flutter_start import BranchMotion
 
@@ -49,6 +50,14 @@ class TimeRun:
     rayleigh: tuple  # (alpha (C,), beta (C,))
     start_kind: list  # (C,) "lco" (frequency-domain LCO motion) or "perturbation"
     start_amplitude: np.ndarray  # (C,) initial torsion (rad) at x_max (lco) or largest over the deck
+    # the applied self-excited forces on the deck (C, T2', n_deck, 6): lift, drag, moment (N, N m) and the
+    # mid-step h', p', alpha' of the same solver step, at t_forces (T2',) s (the deck rate, one step before
+    # the deck samples); the solver's energy account (C, n, N_ENERGY) J at energy_t (n,) s. None: files
+    # written before the forces were recorded
+    t_forces: np.ndarray | None = None
+    deck_forces: np.ndarray | None = None
+    energy_t: np.ndarray | None = None
+    energy: np.ndarray | None = None
 
 
 def _to_aero(data: np.ndarray) -> np.ndarray:
@@ -136,7 +145,10 @@ def plan_batch(model, rf_path: str, config, geometry: str, fd_cases: dict, dampi
                    wind=WindSpec(rf=str(Path(rf_path).resolve()), rf_sha256=file_sha256(rf_path), air_density=config.rho),
                    damping_modes=tuple(config.rayleigh_modes) if damping > 0 else None,
                    recorders=(RecorderSpec("mid", RECORDED_DOFS, every_mid, "mid_span"),
-                              RecorderSpec("deck", RECORDED_DOFS, every_deck, "deck")),
+                              RecorderSpec("deck", RECORDED_DOFS, every_deck, "deck"),
+                              # the forces the solver applied, for the exact aerodynamic work (and the
+                              # solver's energy account at this rate)
+                              RecorderSpec("deck", STEP_DOFS, every_deck, "deck_forces")),
                    modes=int(len(prob.modes.omega)), checkpoint_every=config.checkpoint_every,
                    start_motions=str(starts.resolve()) if starts else None,
                    start_motions_sha256=file_sha256(starts) if starts else None)
@@ -228,7 +240,18 @@ def merge_runs(runs: list) -> TimeRun:
                    sum((r.extrapolation for r in runs), []), wall, steps / max(wall, 1e-12),
                    "; ".join(r.memory for r in runs), sum((r.recorders for r in runs), []),
                    (np.concatenate([r.rayleigh[0] for r in runs]), np.concatenate([r.rayleigh[1] for r in runs])),
-                   sum((list(r.start_kind) for r in runs), []), cat("start_amplitude"))
+                   sum((list(r.start_kind) for r in runs), []), cat("start_amplitude"), **_merged_forces(runs))
+
+
+def _merged_forces(runs: list) -> dict:
+    """The applied forces and energy accounts of damping batches, cases concatenated (shortest record), or
+    None where a batch lacks them."""
+    if any(r.deck_forces is None for r in runs) or any(r.energy is None for r in runs):
+        return {}
+    T = min(len(r.t_forces) for r in runs)
+    n = min(len(r.energy_t) for r in runs)
+    return {"t_forces": runs[0].t_forces[:T], "deck_forces": np.concatenate([r.deck_forces[:, :T] for r in runs]),
+            "energy_t": runs[0].energy_t[:n], "energy": np.concatenate([r.energy[:, :n] for r in runs])}
 
 
 def batch_path(outdir, geometry: str, damping: float):
@@ -282,12 +305,19 @@ def load_time_run(path, model, config, geometry: str, damping: float, spec=None)
         warnings = [f"case {c} (U = {e['speed']:g} m/s): amplitude above the top RF level {np.rad2deg(hi):.4g} deg for "
                     f"{e['steps_above_range_max']} steps at a deck node: the top level was held (FD table extrapolated)"
                     for c, e in enumerate(report.get("cases", [])) if e.get("steps_above_range_max")]
+    forces = {}
+    if "deck_forces" in res.recorders and "energy_account" in plugin:
+        frec = _unique_samples(res.recorders["deck_forces"])
+        dt = float(a["dt"])
+        shape = (C, len(frec.t), len(deck_nodes), len(STEP_DOFS))
+        forces = {"t_forces": frec.t - dt, "deck_forces": frec.data.reshape(shape),
+                  "energy_t": np.asarray(plugin["energy_account_t"]), "energy": np.asarray(plugin["energy_account"])}
     return TimeRun(geometry, speeds, np.full(C, float(damping)), mid_rec.t, _to_aero(mid_rec.data[:, :, :3]),
                    deck_rec.t, _to_aero(deck), deck_nodes, mid, float(a["dt"]), insts,
                    np.asarray(plugin["tracked_amplitude"]), report, warnings, float(a.get("run_wall_s", 0.0)),
                    float(a.get("case_steps_per_s", 0.0)), str(a.get("memory_report", "")), [mid_rec, deck_rec],
                    (np.asarray(cs["rayleigh_alpha"], float), np.asarray(cs["rayleigh_beta"], float)),
-                   [str(k) for k in cs["start"]], np.asarray(cs["start_amplitude"], float))
+                   [str(k) for k in cs["start"]], np.asarray(cs["start_amplitude"], float), **forces)
 
 
 def _unique_samples(rec):

@@ -70,6 +70,7 @@ def test_run_writes_a_readable_results_file(tmp_path):
     (["--damping", "0.003", "--damping-modes", "V-S-1"], ["--damping-modes 'V-S-1'", "two modes"]),
     (["--record", "nodes=mid,dofs=uz+tz"], ["--record 'nodes=mid,dofs=uz+tz'", "unknown dof 'tz'"]),
     (["--record", "nodes=mid,every=10,every=20"], ["--record 'nodes=mid,every=10,every=20'", "key 'every' given twice"]),
+    (["--record", "nodes=mid,dofs=uz+lift"], ["--record 'nodes=mid,dofs=uz+lift'", "lift", "need a run with wind"]),
     (["--resume"], ["--resume", "no checkpoint file"]),
     (["--cases", "3", "--perturb", "mode=V-S-1,amplitude=0.1:0.2:0.1m"], ["--cases 3", "give --cases 2"]),
 ])

@@ -34,12 +34,19 @@ def test_quick_study_writes_every_file(tmp_path):
     assert top["oscillating"] and top["alpha_amplitude_deg"] > 0.5  # far above the flutter speed: grows
     assert s["frequency_domain"]["0.003"]["critical_speed"] < 105.0  # consistent: it grows in the time domain
     assert set(s["work"]) <= {"stress-stiffening", "large-deformation"}
+    for w in s["work"].values():  # from the forces the solver applied, with its energy account (issue 13)
+        eb = w["energy_balance"]
+        assert {"aero_work_J", "damping_J", "energy_change_J", "relative_error", "window_s"} <= set(eb)
+        assert eb["relative_error"] <= 0.01 and eb["damping_J"] > 0
+        assert len(w["drag_on_p"]["mean_work_J"]) == len(w["moment_on_alpha"]["sign_resolved"]) == 6
     res = read_results(out / "results_large-deformation_xi0.003.h5")
     mid = res.recorders["mid_span"]
     assert mid.data.shape[0] == 3 and mid.dof == ["uz", "uy", "rx"] and mid.units == ["m", "m", "rad"]
     np.testing.assert_allclose(res.cases["wind_speed"], [85, 95, 105])
     np.testing.assert_allclose(res.cases["damping_ratio"], 0.003)
     assert res.recorders["deck"].data.shape[2] == 3 * len(res.plugins[0]["deck_node_id"])
+    assert res.recorders["deck_forces"].dof[:6] == ["lift", "drag", "moment", "hdot", "pdot", "alphadot"]
+    assert res.plugins[0]["energy_account"].shape[0] == 3
     report = (out / "report.md").read_text()
     assert "## Frequency domain" in report and "## Time domain" in report and "## What the numbers say" in report
     # --start lco (default): a speed starts in the frequency-domain LCO exactly where that has a stable LCO,
