@@ -94,7 +94,8 @@ def run_geometry(model, rf, config, fd, geometry, U, duration, log):
         win = harmonic_window(float(run.t_forces[-1] - run.t_forces[0]), f0, (duration / 3, duration))
         w = aerodynamic_work(run, c, f0, win, model)
         last = a[-int(5 / f0 * fs_mid):]
-        w.update({"damping": xi, "frequency": f0, "alpha_amplitude_last_5_cycles_deg": float(np.rad2deg(np.ptp(last) / 2)),
+        w.update({"damping": xi, "frequency": f0,
+                  "alpha_amplitude_last_5_cycles_deg": float(np.rad2deg(np.ptp(last) / 2)),
                   "start_amplitude_deg": float(np.rad2deg(np.abs(a[: int(fs_mid / f0)]).max())), "dt": dt})
         out[f"xi{xi:g}"] = w
         eb = w["energy_balance"]

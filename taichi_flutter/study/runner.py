@@ -75,6 +75,10 @@ def _duration(seconds: float) -> str:
     return f"~{seconds:.0f} s" if seconds < 120 else f"~{seconds / 60:.0f} min"
 
 
+BALANCE_TOL = 0.01
+"""Largest relative residual of the work case's energy balance before the study warns (issue 13's 1 %)."""
+
+
 def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, workers: int | None = None,
               scheduler: str | None = None) -> dict:
     """Run the study and write ``outdir``; returns the JSON summary. ``workers`` time-domain batches at a time
@@ -174,6 +178,12 @@ def run_study(config: StudyConfig, outdir, *, progress: bool = True, log=None, w
             continue
         summary["work"][geom] = aerodynamic_work(runs[geom], case, c["frequency"], tuple(c["harmonic_window_s"]),
                                                  model)
+        eb = summary["work"][geom].get("energy_balance")
+        if eb and eb["relative_error"] > BALANCE_TOL:
+            summary["warnings"].append(
+                f"{geom}: the energy balance of the work case does not close: |W - D - dE| = "
+                f"{eb['relative_error']:.3g} of the absolute aerodynamic works over {eb['window_s'][0]:.4g}-{eb['window_s'][1]:.4g} s (above "
+                f"{BALANCE_TOL:g}; docs/explicit-solver.md 'Energy'): its per-component works are not evidence")
     if specs:
         fg.spectrograms(out, specs, written)
     if harm:

@@ -34,11 +34,14 @@ def test_damped_free_vibration_energy_closed_form(geometry):
       central differences' frequency error; large deformation: the axial strain of the linear mode's
       second-order shortening, 1.4 % of E0 at 1 mm, ~1e-6 at 10 um);
     * damped, ``x(k T_d) = x0 e^{-xi w k T_d}`` with zero velocity, so the energy lost over 4 T_d is
-      ``E0 (1 - exp(-8 pi xi / sqrt(1 - xi^2)))``: the dissipated work D equals it within 2 % (the
-      discrete damping ratio's O(w dt) lag, the low-pass filter's (w/w_c)^2, and the sample nearest 4 T_d,
-      where dE/dt ~ 0);
-    * the balance ``-D - dE`` closes to round-off for ``linear`` (the discrete identity is exact: 1e-9 of D)
-      and to the body-frame rotation terms for ``large-deformation`` (second order in w dt: 1e-6 of D).
+      ``E0 (1 - exp(-8 pi xi / sqrt(1 - xi^2)))``: the dissipated work D equals it within 1e-3 (the
+      discrete damping ratio's lag, O(w1 dt) with w1 dt = 3.7e-4, the low-pass filter's (w1/w_c)^2 = 8e-6
+      and the sample nearest 4 T_d, where dE/dt ~ 0);
+    * the balance ``-D - dE`` closes to round-off for ``linear`` (the discrete identity is exact: 1e-9 of E0)
+      and to the body-frame rotation terms for ``large-deformation`` (second order in w dt: 1e-6 of E0).
+
+    Measured: kinetic maximum / E0 - 1 = 6e-12 (linear), 1.2e-6 (large deformation); D / closed form - 1 =
+    3.8e-6, 6.1e-6; residual / E0 = 2.5e-15, 6.2e-13.
     """
     model = unit_cantilever(10)
     system = StructuralSystem(model)
@@ -56,10 +59,10 @@ def test_damped_free_vibration_energy_closed_form(geometry):
     assert e[0, :, 0].max() == pytest.approx(E0, rel=1e-4)
     eb = solver.energy_balance(0.0, N_PERIODS * Td)
     lost = E0 * (1 - np.exp(-2 * xi * w[0] * N_PERIODS * Td))
-    assert eb.damping[1] == pytest.approx(lost, rel=0.02), (eb.damping[1], lost)
+    assert eb.damping[1] == pytest.approx(lost, rel=1e-3), (eb.damping[1], lost)
     assert abs(eb.damping[0]) <= 1e-12 * E0
     tol = 1e-9 if geometry == "linear" else 1e-6
-    assert np.all(np.abs(eb.residual) <= tol * max(eb.damping[1], E0)), eb.residual
+    assert np.all(np.abs(eb.residual) <= tol * E0), eb.residual
     assert np.all(eb.aero_work == 0.0)
 
 
@@ -69,11 +72,13 @@ def test_frozen_amplitude_aerodynamic_work_matches_frequency_domain_damping():
     tests/time/test_self_excited.py). For the motion ``Re(x e^{lam t})`` the energy is ``e^{2 Re(lam) t}``
     times a periodic function, so over whole periods the wind's work is ``W = int dE = 2 Re(lam) int E dt``
     (averaged over the window's start phase; to O((Re lam / Im lam)^2) ~ 1e-4): ``W / (|lam| int E dt) =
-    -2 zeta_aero``, zeta the full-mode (p-k) damping ratio of the branch at A. E is absolute: the solver's kinetic energy plus the initial strain
+    -2 zeta_aero``, zeta the full-mode (p-k) damping ratio of the branch at A. E is absolute: the solver's
+    kinetic energy plus the initial strain
     energy ``x0 K x0 / 2`` (K the linear stiffness, on the host) plus the internal work since. Within 3 %
     of zeta: the time domain and p-k differ by 0.84 % / 1.5 % in the decay rate at these speeds (the p-k
-    harmonic assumption, test_self_excited.py), sampling of E every 10 steps adds < 1e-5. The balance
-    ``W - dE`` closes to 1e-9 of |W| (linear: the discrete identity is exact)."""
+    harmonic assumption, test_self_excited.py), sampling of E every 10 steps adds < 1e-5 (measured: 0.2721 %
+    vs 0.2744 %, -0.2958 % vs -0.3002 %: -0.85 % and -1.5 %, the decay-rate test's figures). The balance
+    ``W - dE`` closes to 1e-9 of |W| (linear: the discrete identity is exact; measured 2e-14)."""
     from taichi_flutter.aero.rational_function import load_rf_toml
     from taichi_flutter.frequency.fullmode import FullModeSolver, build_problem, linear_flutter, track_branch
     from taichi_flutter.time.flutter_start import BranchMotion, explicit_start
