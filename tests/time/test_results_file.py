@@ -151,11 +151,12 @@ def test_solver_checkpoint_restores_exactly(hung_model, geometry):
     """Rayleigh damping with a beta term, 4 cases: run 2n steps taking a checkpoint after n (between launches),
     restore it, run n again: the same history and final state to 1e-12 (in fact bitwise: the checkpoint holds
     the solver's own variables). set_state alone re-evaluates the damping memory at the state and misses the
-    stiffness damping of the first step after it (> 1e-9): the test would see a restart that forgot it."""
+    stiffness damping of the first step after it (> 1e-9): the test would see a restart that forgot it. The
+    energy account's accumulators are restored too: its last sample equals the uninterrupted run's bitwise."""
     model = hung_model
     rec = Recorder([2], ("uz", "rx", "vz"), every=7)
     solver = ExplicitSolver(model, 4, geometry, load_case="dead",
-                            rayleigh=(np.full(4, 0.05), np.linspace(1e-4, 4e-4, 4)), recorders=[rec])
+                            rayleigh=(np.full(4, 0.05), np.linspace(1e-4, 4e-4, 4)), recorders=[rec], energy_every=50)
     modes = solver.modes(1)
     state = solver.initial_state(mode=0, amplitude=np.linspace(0.05, 0.2, 4), modes=modes)
     n = 1000
@@ -167,12 +168,15 @@ def test_solver_checkpoint_restores_exactly(hung_model, geometry):
 
     ref = solver.run(2 * n, "auto", state=state, chunk=250, callback=at_n)
     ref_t, ref_data, ref_state = rec.t.copy(), rec.data.copy(), ref.state
+    ref_energy = solver.energy_history()[1][:, -1]
     ckpt = saved["ckpt"]
     assert ckpt["state"].step == n and len(saved["t"]) == (n + rec.every - 1) // rec.every
 
     solver.restore(ckpt)
-    rec._t, rec._data = [saved["t"]], [saved["data"]]
+    rec.clear()
+    rec.append(saved["t"], saved["data"])
     got = solver.run(n, "auto", chunk=250)
+    assert np.array_equal(solver.energy_history()[1][:, -1], ref_energy)
     scale = np.abs(ref_data).max(axis=(0, 1))
     assert np.array_equal(rec.t, ref_t)
     assert np.all(np.abs(rec.data - ref_data).max(axis=(0, 1)) <= 1e-12 * scale)  # per channel (m, rad, m/s)
