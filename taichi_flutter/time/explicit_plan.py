@@ -67,6 +67,8 @@ class ExplicitPlan:
     kind : (N,) int32 node kind: BODY (rotations integrated), CONSTRAINED (fixed DOFs or inactive
         rotations), SLAVE (rigid-link slave), TRANSLATIONS_ONLY (cable nodes without rotations);
     free : (N, 6) bool DOFs that move (not fixed; no rotations at rotation-inactive nodes);
+    m6 : (N, 6, 6) rigid-cluster mass about each node (kg, kg m, kg m^2 blocks; the energy account's
+        kinetic energy);
     minv : (N, 6, 6) inverse rigid-cluster mass on the free DOFs (1/kg, 1/(kg m^2) blocks), zero elsewhere;
     sl_ptr, sl_idx : (N + 1,), (n_slaves,) int the rigid-link slaves of each master, CSR by node;
     r0 : (N, 3) m offset of each slave from its master at the reference geometry (zero elsewhere);
@@ -82,6 +84,7 @@ class ExplicitPlan:
     N: int
     kind: np.ndarray
     free: np.ndarray
+    m6: np.ndarray
     minv: np.ndarray
     sl_ptr: np.ndarray
     sl_idx: np.ndarray
@@ -219,7 +222,8 @@ def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin
         constant, fdead = constant_stiffness_plan(system, state0, geometry, f_dead)
     else:
         corotational, fdead = corotational_plan(model), f_dead.reshape(N, 6).copy()
-    return ExplicitPlan(N=N, kind=kind, free=free, minv=inverse_masses(model, kind, free, M6), sl_ptr=np.cumsum(sl_ptr),
+    return ExplicitPlan(N=N, kind=kind, free=free, m6=M6, minv=inverse_masses(model, kind, free, M6),
+                        sl_ptr=np.cumsum(sl_ptr),
                         sl_idx=dm.slaves[order], r0=r0, jb=Jb, mc=mc, u0=state0.u.copy(),
                         th0=rotations.np_log_so3(state0.R), R0=state0.R.copy(), spring=model.springs.copy(),
                         fdead=fdead, corotational=corotational, constant=constant)
