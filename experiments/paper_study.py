@@ -23,8 +23,8 @@ What it is
   LCO's span-wise shape (from the summary where the study stored it, else recomputed once with
   :func:`~taichi_flutter.study.frequency_cases.frequency_cases` and cached in the study directory).
 
-Cost: the full study 11 min 20 s on the quiet 2-core machine, warm kernel cache, batches one after another
-(docs/results.md, Run time); ``--quick`` a few minutes; loading a finished study a few seconds.
+Cost: the full study 7 min 30 s on the quiet 2-core machine, warm kernel cache, two batches at a time (the
+default; 11 min 20 s one after another: docs/results.md, Run time); ``--quick`` a few minutes; loading a finished study a few seconds.
 
 Output: this module writes only what :func:`run_study` writes (``summary.json``, ``report.md``, figures,
 ``results_<geometry>_xi<damping>.h5``) and, when recomputed, ``fd_lco_span_xi<damping>.json``.
