@@ -390,8 +390,13 @@ def scalogram_ridges(sc: Scalogram, f0: float, orders=(1, 2, 3), *, half_width: 
                              f"{sc.f[0]:.4g}-{sc.f[-1]:.4g} Hz")
         k = band[0] + np.argmax(a[..., band, :], axis=-2)
         take = lambda j: np.take_along_axis(a, j[..., None, :], axis=-2)[..., 0, :]  # noqa: E731
-        with np.errstate(divide="ignore"):
-            p, v = parabolic_peak(*(np.log(take(k + d)) for d in (-1, 0, 1)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logs = [np.log(take(k + d)) for d in (-1, 0, 1)]
+            p, v = parabolic_peak(*logs)
+        # a zero amplitude at one of the three points (no such component at all): no refinement, the grid
+        # point itself (amplitude 0 where the peak is 0), never NaN
+        flat = ~np.isfinite(logs[0] + logs[1] + logs[2])
+        p, v = np.where(flat, 0.0, p), np.where(flat, logs[1], v)
         ok = np.take_along_axis(np.broadcast_to(sc.valid, a.shape), k[..., None, :], axis=-2)[..., 0, :]
         freqs.append(np.where(ok, np.exp(lf[0] + (k + p) * du), np.nan))
         amps.append(np.where(ok, np.exp(v), np.nan))

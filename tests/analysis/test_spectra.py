@@ -160,3 +160,7 @@ def test_morlet_scalogram_errors():
     sc = morlet_scalogram(x, FS, np.geomspace(0.1, 0.5, 20))
     with pytest.raises(ValueError, match="harmonic 3"):
         scalogram_ridges(sc, 0.3, (1, 3))
+    # a signal without the component: amplitude 0 on a grid frequency inside the band, not NaN
+    f, a = scalogram_ridges(morlet_scalogram(np.zeros(8000), FS, np.geomspace(0.1, 1.0, 40)), 0.3, (1,))
+    inside = np.isfinite(f)
+    assert inside.any() and np.all(a[inside] == 0.0) and np.all(np.abs(f[inside] - 0.3) <= 0.25 * 0.3)

@@ -122,7 +122,7 @@ def test_concurrent_study_equals_sequential(sequential_and_concurrent):
         assert a.attrs["spec_sha256"] == sa.sha256() and b.attrs["spec_sha256"] == sb.sha256()
         # the same spec but for the LCO starts' file, which lives in each OUTDIR (same motions: same SHA-256)
         assert replace(sa, start_motions=None) == replace(sb, start_motions=None)
-        assert set(a.recorders) == set(b.recorders) == {"mid_span", "deck"}
+        assert set(a.recorders) == set(b.recorders) == {"mid_span", "deck", "deck_forces"}
         for k in a.recorders:
             np.testing.assert_array_equal(a.recorders[k].t, b.recorders[k].t)
             np.testing.assert_array_equal(a.recorders[k].data, b.recorders[k].data)

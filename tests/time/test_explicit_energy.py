@@ -104,7 +104,7 @@ def test_frozen_amplitude_aerodynamic_work_matches_frequency_domain_damping():
     dt = solver.resolve_dt("auto")
     solver.run(int(6.2 * period / dt), dt, state=state)
     system = StructuralSystem(deck)
-    K = system.tangent(solver.initial, "linear")
+    K = system.initial_tangent(solver.initial, "linear")
     t, e = solver.energy_history()
     for c, p in enumerate(points):
         x0 = np.concatenate([state.u[c] - solver.initial.u, np.zeros_like(state.u[c])], axis=1)
