@@ -60,21 +60,13 @@ def test_cache_written_in_the_user_cache_dir(tmp_path):
 
 
 @pytest.mark.parametrize("where", ["under_a_file", "read_only_mount"])
-def test_unwritable_cache_falls_back_with_one_line(tmp_path, where):
+def test_unwritable_cache_falls_back_with_one_line(tmp_path, tmpfs, where):
     if where == "under_a_file":
         (tmp_path / "file").write_text("")
         cache = tmp_path / "file" / "cache"
     else:
-        cache = tmp_path / "ro"
-        cache.mkdir()
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k,ro", "tmpfs", str(cache)], capture_output=True)
-        if r.returncode:
-            pytest.skip("cannot mount a tmpfs here")
-    try:
-        r = _run(tmp_path, TI_OFFLINE_CACHE_FILE_PATH=str(cache))
-    finally:
-        if where == "read_only_mount":
-            subprocess.run(["umount", str(cache)], capture_output=True)
+        cache = tmpfs("ro", "size=64k,ro")
+    r = _run(tmp_path, TI_OFFLINE_CACHE_FILE_PATH=str(cache))
     assert r.returncode == 0 and "sum 12.0" in r.stdout, (r.returncode, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if "kernel cache" in ln]
     assert len(lines) == 1 and f"kernel cache {cache} cannot be written" in lines[0]

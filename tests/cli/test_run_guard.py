@@ -66,25 +66,18 @@ def test_recorders_that_cannot_fit_refused_before_compiling(tmp_path, capsys):
     assert "--duration" in err
 
 
-def test_full_disk_at_the_first_checkpoint(tmp_path):
+def test_full_disk_at_the_first_checkpoint(tmpfs):
     """A 100 KiB file system: the results (~60 KiB) would fit, the checkpoint (~150 KiB) does not. One line
     naming the file, exit 2, no .tmp left, no crash."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100k", "tmpfs", str(disk)], capture_output=True)
-    if r.returncode:
-        pytest.skip("cannot mount a tmpfs here")
-    try:
-        p = _cli(base(disk / "r.h5", "0.6", "--checkpoint-every", "0.2"))
-        _, err = p.communicate(timeout=300)
-        lines = [ln for ln in err.splitlines() if ln.startswith("taichi-flutter")]
-        assert p.returncode == 2, err
-        assert lines == [f"taichi-flutter run: error: {disk / 'r.ckpt.h5'}: cannot write the checkpoint (No space "
-                         "left on device); nothing was written"], err
-        assert "Traceback" not in err and "HDF5-DIAG" not in err
-        assert sorted(os.listdir(disk)) == []
-    finally:
-        subprocess.run(["umount", str(disk)], capture_output=True)
+    disk = tmpfs("disk", "size=100k")
+    p = _cli(base(disk / "r.h5", "0.6", "--checkpoint-every", "0.2"))
+    _, err = p.communicate(timeout=300)
+    lines = [ln for ln in err.splitlines() if ln.startswith("taichi-flutter")]
+    assert p.returncode == 2, err
+    assert lines == [f"taichi-flutter run: error: {disk / 'r.ckpt.h5'}: cannot write the checkpoint (No space "
+                     "left on device); nothing was written"], err
+    assert "Traceback" not in err and "HDF5-DIAG" not in err
+    assert sorted(os.listdir(disk)) == []
 
 
 def test_sigint_one_line_then_resume(tmp_path):

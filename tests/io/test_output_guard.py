@@ -21,29 +21,6 @@ from taichi_flutter.io.output_guard import (OutputLock, RunGuard, available_memo
                                             check_file_target)
 
 
-def _mount_tmpfs(path: Path, options: str) -> bool:
-    path.mkdir(parents=True, exist_ok=True)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True)
-    return r.returncode == 0
-
-
-@pytest.fixture()
-def tmpfs(tmp_path):
-    """A mounter of small tmpfs file systems under tmp_path, unmounted at the end."""
-    mounted = []
-
-    def mount(name, options):
-        p = tmp_path / name
-        if not _mount_tmpfs(p, options):
-            pytest.skip("cannot mount a tmpfs here (not root, or no mount permission)")
-        mounted.append(p)
-        return p
-
-    yield mount
-    for p in mounted:
-        subprocess.run(["umount", str(p)], capture_output=True)
-
-
 def test_file_target_errors(tmp_path, tmpfs):
     (tmp_path / "d").mkdir()
     with pytest.raises(UserError, match=r"-o .*/d: is a directory; give a file name"):
