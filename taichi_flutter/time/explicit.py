@@ -504,6 +504,9 @@ class ExplicitSolver:
         if isinstance(dt, str):
             if dt != "auto":
                 raise ValueError(f"dt must be a number or 'auto', got {dt!r}")
+            if not np.isfinite(sb.dt_auto):
+                raise ValueError(f"dt='auto' needs a stiffness: {self.model.source or self.model.name} has none "
+                                 f"that bounds the time step ({sb.which}); give dt in seconds")
             return sb.dt_auto
         dt = float(dt)
         if not dt > 0:
@@ -779,7 +782,7 @@ class ExplicitSolver:
                 for s in range(k):
                     prog.step_parallel(s, dt, self._t, step0, first, step0)
                 if end_rec and self.recorders:
-                    prog.record_now(step0 + k, step0)
+                    prog.record_now(step0 + k, step0, 0.5 * dt)
             else:
                 prog.advance(k, dt, self._t, step0, first, step0, end_rec)
             self._started = True

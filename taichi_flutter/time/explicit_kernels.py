@@ -124,22 +124,41 @@ def _vars(t):
 _vars._is_wrapped_kernel = True  # a deliberate Taichi-scope helper (see taichi_flutter.fem.beam.lane_generic)
 
 
+GYROSCOPIC_ITERATIONS = 3
+"""Fixed-point iterations of the implicit-midpoint gyroscopic force after the explicit predictor (each
+reduces its error by ~dt |Omega| (a few 1e-4 for a bridge): docs/explicit-solver.md, "Rotations")."""
+
+
 @lane_generic
-def g_body_velocity(Rm, v, om, net, Minv, mc, Jb, alpha, hd, dt):
-    """Velocity update of an unconstrained node (body-frame Newton-Euler of the node with its rigid-link
-    slaves, ``docs/explicit-solver.md``): returns ``(v_new (spatial), om_new (body), spin increment
-    dt om_new (body), its largest component over the lanes' absolute values)``."""
-    fb = g_mtv(Rm, (net[0], net[1], net[2]))
-    mb = g_mtv(Rm, (net[3], net[4], net[5]))
-    cen = g_cross(om, g_cross(om, mc))
-    gyr = g_cross(om, g_mv(Jb, om))
-    acc = g_m6v(Minv, (fb[0] - cen[0], fb[1] - cen[1], fb[2] - cen[2], mb[0] - gyr[0], mb[1] - gyr[1],
-                       mb[2] - gyr[2]))
-    a = g_mv(Rm, (acc[0], acc[1], acc[2]))
-    v1 = tuple(v[i] + hd * (a[i] - alpha * v[i]) for i in range(3))
-    om1 = tuple(om[i] + hd * (acc[3 + i] - alpha * om[i]) for i in range(3))
-    inc = tuple(dt * om1[i] for i in range(3))
-    return v1, om1, inc, ti.max(ti.max(ti.abs(inc[0]), ti.abs(inc[1])), ti.abs(inc[2]))
+def g_cluster_gyroscopic(M6, xi):
+    """Body-frame gyroscopic force of a rigid cluster with body velocity ``xi = (V, Omega)`` (6-tuple):
+    ``(Omega x P, Omega x H + V x P)`` with the body momentum ``(P, H) = M6 xi`` (the Euler-Poincare
+    equations ``M6 dxi/dt + g(xi) = body force``). Its power ``xi . g(xi)`` is zero."""
+    pm = g_m6v(M6, xi)
+    vel, om = (xi[0], xi[1], xi[2]), (xi[3], xi[4], xi[5])
+    mom, ang = (pm[0], pm[1], pm[2]), (pm[3], pm[4], pm[5])
+    a = g_cross(om, mom)
+    b = g_cross(om, ang)
+    c = g_cross(vel, mom)
+    return (a[0], a[1], a[2], b[0] + c[0], b[1] + c[1], b[2] + c[2])
+
+
+@lane_generic
+def g_body_velocity(xi0, rhs, M6, Minv, alpha, hd):
+    """Velocity update of an unconstrained node (body-frame Euler-Poincare of the node with its rigid-link
+    slaves, ``docs/explicit-solver.md``, "Rotations"): ``M6 (xi1 - xi0) = hd (rhs - g(xi_m) - alpha M6
+    xi0)``, ``xi_m = (xi0 + xi1)/2``, the gyroscopic force ``g`` at the mid-step velocity (its work is
+    zero, so the kinetic energy changes by the work of ``rhs`` and of the damping only), solved by
+    :data:`GYROSCOPIC_ITERATIONS` fixed-point iterations from the explicit predictor. ``xi0``: body
+    velocity of the last half step, ``rhs``: the net force in the body frame. Returns ``(xi1, xi_m)``."""
+    xm = xi0
+    xi1 = xi0
+    for _ in range(GYROSCOPIC_ITERATIONS + 1):
+        g = g_cluster_gyroscopic(M6, xm)
+        acc = g_m6v(Minv, tuple(rhs[i] - g[i] for i in range(6)))
+        xi1 = _b(tuple(xi0[i] + hd * (acc[i] - alpha * xi0[i]) for i in range(6)))
+        xm = _b(tuple(0.5 * (xi0[i] + xi1[i]) for i in range(6)))
+    return xi1, xm
 
 
 @lane_generic
@@ -262,8 +281,6 @@ class ExplicitProgram:
                 if self.lowpass:
                     self.fdamp = self._lanes("fdamp", (B, N, 6))
         else:
-            self.jb = self._scalar("jb", (N, 3, 3))
-            self.mc = self._scalar("mc", (N, 3))
             self.spring = self._scalar("spring", (N, 6))
             self.has_spring = self._scalar("has_spring", (N,), i32)
             self.b_nodes = self._scalar("b_nodes", (E, 2), i32)
@@ -304,8 +321,9 @@ class ExplicitProgram:
             self.rec_buf.append(self._lanes(f"rec{k}_buffer", (B, rec.samples_per_chunk, len(rec.channels))))
         if self.step_channels:  # plug-in force and mid-step velocity of the last step (L, D, M, h', p', alpha')
             self.fse = self._lanes("fse", (B, N, 6))
-        if self.energy_every:
+        if self.energy_every or not self.linear:  # large deformation: the body-frame momentum
             self.m6 = self._scalar("m6", (N, 6, 6))  # nodal (cluster) mass in the frame of the velocities
+        if self.energy_every:
             self.eacc = self._lanes("eacc", (B, N, 3))  # work of damping (dissipated), internal, dead loads
             self.eaero = self._lanes("eaero", (B, N, 6))  # work of the plug-in forces per DOF
             self.ebuf = self._lanes("energy_buffer", (B, max(self.energy_samples, 1), N_ENERGY))
@@ -336,8 +354,6 @@ class ExplicitProgram:
             put(self.kb_val, pad(np.asarray(c.kb_val), 1))
             put(self.f0, c.f0)
         else:
-            put(self.jb, p.jb)
-            put(self.mc, p.mc)
             put(self.spring, p.spring)
             put(self.has_spring, (p.spring != 0).any(axis=1), np.int32)
             E1, T1 = max(self.E, 1), max(self.T, 1)
@@ -364,7 +380,7 @@ class ExplicitProgram:
         for rec, node, dof in zip(self.recorders, self.rec_node, self.rec_dof):
             node.from_numpy(np.array([c[0] for c in rec.channels], np.int32))
             dof.from_numpy(np.array([c[1] for c in rec.channels], np.int32))
-        if self.energy_every:
+        if self.energy_every or not self.linear:
             m6 = np.array(p.m6, dtype=np.float64)
             m6[p.kind == SLAVE] = 0.0  # slaves: their mass is in the master's cluster
             put(self.m6, m6)
@@ -579,6 +595,11 @@ class ExplicitProgram:
             return [[prog.minv[n, i, j] for j in ti.static(range(6))] for i in ti.static(range(6))]
 
         @ti.func
+        def mass6(n):
+            """Nodal (cluster) mass, 6 x 6, in the frame of the velocities."""
+            return [[prog.m6[n, i, j] for j in ti.static(range(6))] for i in ti.static(range(6))]
+
+        @ti.func
         def check(b, n, x: ti.template(), w2):
             """Mark the lanes of node n that left the bounds (``fail_cand``: the lowest such node of the step,
             an atomic min, so that the result does not depend on the order the nodes are done in)."""
@@ -606,7 +627,7 @@ class ExplicitProgram:
         @ti.func
         def mass_times(n, x: ti.template()):
             """Nodal (cluster) mass times a 6-tuple (energy account)."""
-            return g_m6v([[prog.m6[n, i, j] for j in ti.static(range(6))] for i in ti.static(range(6))], x)
+            return g_m6v(mass6(n), x)
 
         @ti.func
         def account(b, n, hd, alpha, vm: ti.template(), fi: ti.template(), fe: ti.template(), fd: ti.template(),
@@ -715,13 +736,28 @@ class ExplicitProgram:
                 om0 = _vars(om)
                 Rn = [_vars(row) for row in Rm]
                 hd = h * dt * alive
-                if kind == 0:  # unconstrained: body-frame Newton-Euler with the 6x6 rigid-cluster mass
-                    Jb = [[prog.jb[n, i, j] for j in ti.static(range(3))] for i in ti.static(range(3))]
-                    v1, om1, inc, tmax = g_body_velocity(Rm, v, om, net, minv6(n), node_scalar3(prog.mc, n),
-                                                         Jb, alpha, hd, dt)
+                xi0 = _vars([zero() for _ in ti.static(range(6))])  # kind 0: body velocity of the last half step
+                xm = _vars([zero() for _ in ti.static(range(6))])
+                if kind == 0:  # unconstrained: body-frame Euler-Poincare with the 6x6 rigid-cluster mass
+                    # v is spatial at the half step, in the frame R(n - 1/2) = R(n) exp(-lag Omega)
+                    vb = g_mv(g_exp_so3([dt * (h - 0.5) * om[i] for i in ti.static(range(3))]), g_mtv(Rm, v))
+                    fb = g_mtv(Rm, (net[0], net[1], net[2]))
+                    mb = g_mtv(Rm, (net[3], net[4], net[5]))
+                    for i in ti.static(range(3)):
+                        xi0[i] = vb[i]
+                        xi0[3 + i] = om[i]
+                    xi1, xmid = g_body_velocity(xi0, (fb[0], fb[1], fb[2], mb[0], mb[1], mb[2]), mass6(n), minv6(n),
+                                                alpha, hd)
+                    for i in ti.static(range(3)):
+                        om[i] = xi1[3 + i]
+                    for i in ti.static(range(6)):
+                        xm[i] = xmid[i]
+                    v1 = g_mv(Rm, g_mv(g_exp_so3([0.5 * dt * om[i] for i in ti.static(range(3))]),
+                                       (xi1[0], xi1[1], xi1[2])))  # in the frame R(n + 1/2)
                     for i in ti.static(range(3)):
                         v[i] = v1[i]
-                        om[i] = om1[i]
+                    inc = [dt * om[i] for i in ti.static(range(3))]
+                    tmax = ti.max(ti.max(ti.abs(inc[0]), ti.abs(inc[1])), ti.abs(inc[2]))
                     if tmax.max() < 0.5 * EXP_FAST_ANGLE:
                         Rx = g_mm(Rm, g_exp_so3(inc, True))
                         for i, j in ti.static(ti.ndrange(3, 3)):
@@ -744,16 +780,15 @@ class ExplicitProgram:
                         for i, j in ti.static(ti.ndrange(3, 3)):
                             Rn[i][j] = Rx[i][j]
                 if ti.static(energy or step_channels):
-                    vmid = [0.5 * (v0[i] + v[i]) for i in ti.static(range(3))]
-                    omid = [0.5 * (om0[i] + om[i]) for i in ti.static(range(3))]
-                    if kind == 0:  # body frame: the mass acts on (R^T v, Omega); the forces' power is spatial
-                        ws = g_mv(Rm, omid)
-                        vb0 = g_mtv(Rm, v0)
-                        vbm = g_mtv(Rm, vmid)
-                        account(b, n, hd, alpha, (vmid[0], vmid[1], vmid[2], ws[0], ws[1], ws[2]), fi, fe, fd, fa,
-                                (vb0[0], vb0[1], vb0[2], om0[0], om0[1], om0[2]),
-                                (vbm[0], vbm[1], vbm[2], omid[0], omid[1], omid[2]))
+                    if kind == 0:  # body frame: the mass acts on xi = (V, Omega); the forces' power is spatial
+                        vs = g_mv(Rm, (xm[0], xm[1], xm[2]))
+                        ws = g_mv(Rm, (xm[3], xm[4], xm[5]))
+                        account(b, n, hd, alpha, (vs[0], vs[1], vs[2], ws[0], ws[1], ws[2]), fi, fe, fd, fa,
+                                (xi0[0], xi0[1], xi0[2], xi0[3], xi0[4], xi0[5]),
+                                (xm[0], xm[1], xm[2], xm[3], xm[4], xm[5]))
                     else:
+                        vmid = [0.5 * (v0[i] + v[i]) for i in ti.static(range(3))]
+                        omid = [0.5 * (om0[i] + om[i]) for i in ti.static(range(3))]
                         vm = (vmid[0], vmid[1], vmid[2], omid[0], omid[1], omid[2])
                         account(b, n, hd, alpha, vm, fi, fe, fd, fa, (v0[0], v0[1], v0[2], om0[0], om0[1], om0[2]), vm)
                 u = _vars(load3(prog.u, b, n))
@@ -913,9 +948,10 @@ class ExplicitProgram:
             return val
 
         @ti.func
-        def kinetic_energy(b, n):
+        def kinetic_energy(b, n, lag):
             """Kinetic energy of node n (with its rigid-link slaves) at the last half step: ``U^T M U / 2``,
-            U = (R^T v, Omega) for an unconstrained node of large deformation, (v, omega) otherwise."""
+            U = (V, Omega) for an unconstrained node of large deformation (V = R(n - 1/2)^T v, ``R(n - 1/2) =
+            R exp(-lag Omega)``: ``lag`` = dt/2 after a step, 0 for a fresh state), (v, omega) otherwise."""
             u6 = _vars([zero() for _ in ti.static(range(6))])
             if ti.static(linear):
                 for i in ti.static(range(6)):
@@ -924,7 +960,7 @@ class ExplicitProgram:
                 v = load3(prog.v, b, n)
                 om = load3(prog.w, b, n)
                 if prog.kind[n] == 0:
-                    vb = g_mtv(load_R(b, n), v)
+                    vb = g_mv(g_exp_so3([lag * om[i] for i in ti.static(range(3))]), g_mtv(load_R(b, n), v))
                     for i in ti.static(range(3)):
                         u6[i] = vb[i]
                 else:
@@ -939,12 +975,12 @@ class ExplicitProgram:
             return 0.5 * e
 
         @ti.func
-        def record_energy(b, s):
+        def record_energy(b, s, lag):
             """Sample s of the energy account of block b: node sums in node order (deterministic)."""
             tot = _vars([zero() for _ in ti.static(range(N_ENERGY))])
             for n in range(N):
                 if prog.kind[n] != 2:
-                    tot[0] += kinetic_energy(b, n)
+                    tot[0] += kinetic_energy(b, n, lag)
                     for i in ti.static(range(3)):
                         tot[1 + i] += prog.eacc[b, n, i]
                     if ti.static(len(plugins) > 0):
@@ -955,7 +991,9 @@ class ExplicitProgram:
                 prog.ebuf[b, s, i] = tot[i]
 
         @ti.func
-        def record(b, step, chunk0):
+        def record(b, step, chunk0, lag):
+            """The recorders' and the energy account's samples of the state at ``step`` (``lag``: see
+            :func:`kinetic_energy`)."""
             for k in ti.static(range(len(recorders))):
                 if step % ti.static(recorders[k].every) == 0:
                     s = (step - chunk0) // ti.static(recorders[k].every)
@@ -963,7 +1001,7 @@ class ExplicitProgram:
                         prog.rec_buf[k][b, s, c] = channel_value(b, prog.rec_node[k][c], prog.rec_dof[k][c])
             if ti.static(energy):
                 if step % energy_every == 0:
-                    record_energy(b, (step - chunk0) // energy_every)
+                    record_energy(b, (step - chunk0) // energy_every, lag)
 
         # ---------------- kernels ----------------
         nodes = nodes_linear if linear else nodes_large
@@ -991,18 +1029,24 @@ class ExplicitProgram:
                     kappa = prog.kappa[b]
                     for s in range(n_steps):
                         step = step0 + s
+                        h = step_fraction(first, s)
                         if ti.static(len(recorders) > 0 or energy):
-                            record(b, step, chunk0)
+                            record(b, step, chunk0, dt * (h - 0.5))
                         if ti.static(not linear):
                             elements(b)
-                        h = 1.0
-                        if first != 0 and s == 0:
-                            h = 0.5
                         nodes(b, step, t0 + s * dt, dt, h, alpha, beta, kappa)
                         settle(b, step)
                     if ti.static(len(recorders) > 0 or energy):
                         if record_end != 0:
-                            record(b, step0 + n_steps, chunk0)
+                            record(b, step0 + n_steps, chunk0, dt * (step_fraction(first, n_steps) - 0.5))
+
+        @ti.func
+        def step_fraction(first, s):
+            """``h`` of step s of a launch: 1/2 for the starting half step of a fresh state, else 1."""
+            h = 1.0
+            if first != 0 and s == 0:
+                h = 0.5
+            return h
 
         @ti.func
         def phase_start(r):
@@ -1020,13 +1064,11 @@ class ExplicitProgram:
             """Item r of step s (cooperative layout): the recorders, a strided share of the elements, of
             the nodes, or the settling of the step."""
             step = step0 + s
-            h = 1.0
-            if first != 0 and s == 0:
-                h = 0.5
+            h = step_fraction(first, s)
             t = t0 + s * dt
             if r < REC:
                 for b in range(B):
-                    record(b, step, chunk0)
+                    record(b, step, chunk0, dt * (h - 0.5))
             elif r < A_END:
                 if ti.static(not linear):
                     c = r - REC
@@ -1076,9 +1118,10 @@ class ExplicitProgram:
         @ti.kernel
         def step_parallel(s: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32, chunk0: ti.i32):
             """``parallel`` layout (GPU): one step, loops over blocks x elements and blocks x nodes."""
+            h = step_fraction(first, s)
             if ti.static(len(recorders) > 0 or energy):
                 for b in range(B):
-                    record(b, step0 + s, chunk0)
+                    record(b, step0 + s, chunk0, dt * (h - 0.5))
             if ti.static(not linear and E > 0):
                 for b, e in ti.ndrange(B, E):
                     beam_element(b, e)
@@ -1086,9 +1129,6 @@ class ExplicitProgram:
                 for b, t in ti.ndrange(B, T):
                     truss_element(b, t)
             for b, n in ti.ndrange(B, N):
-                h = 1.0
-                if first != 0 and s == 0:
-                    h = 0.5
                 node_velocity(b, n, t0 + s * dt, dt, h, prog.alpha[b], prog.beta[b], prog.kappa[b], prog.alive[b])
             if ti.static(linear):
                 for b, n in ti.ndrange(B, N):
@@ -1097,9 +1137,9 @@ class ExplicitProgram:
                 settle(b, step0 + s)
 
         @ti.kernel
-        def record_now(step: ti.i32, chunk0: ti.i32):
+        def record_now(step: ti.i32, chunk0: ti.i32, lag: ti.f64):
             for b in range(B):
-                record(b, step, chunk0)
+                record(b, step, chunk0, lag)
 
         self.advance = {"blocks": advance, "cooperative": advance_cooperative}.get(self.layout)
         self.step_parallel = step_parallel

@@ -72,8 +72,6 @@ class ExplicitPlan:
     minv : (N, 6, 6) inverse rigid-cluster mass on the free DOFs (1/kg, 1/(kg m^2) blocks), zero elsewhere;
     sl_ptr, sl_idx : (N + 1,), (n_slaves,) int the rigid-link slaves of each master, CSR by node;
     r0 : (N, 3) m offset of each slave from its master at the reference geometry (zero elsewhere);
-    jb : (N, 3, 3) kg m^2 cluster rotary inertia about the node; mc : (N, 3) kg m first moment of the
-        slaves' masses about their master;
     u0 : (N, 3) m, th0 : (N, 3) rad (rotation vectors), R0 : (N, 3, 3) the initial state;
     spring : (N, 6) N/m, N m/rad nodal springs;
     fdead : (N, 6) N, N m the dead load (constant stiffness: reduced and placed as ``f0``);
@@ -89,8 +87,6 @@ class ExplicitPlan:
     sl_ptr: np.ndarray
     sl_idx: np.ndarray
     r0: np.ndarray
-    jb: np.ndarray
-    mc: np.ndarray
     u0: np.ndarray
     th0: np.ndarray
     R0: np.ndarray
@@ -101,14 +97,13 @@ class ExplicitPlan:
 
 
 def mass_blocks(system):
-    """Per node: the 6x6 rigid-cluster mass about the node in the reference frame (its slaves' masses
-    carried), the cluster rotary inertia Jb (3x3) and first moment mc = sum m_s r0_s (3,)."""
+    """(N, 6, 6) per node: the rigid-cluster mass about the node in the reference frame (its slaves' masses
+    carried)."""
     model, mass, dm = system.model, system.mass, system.dofs
     N = model.n_nodes
     M6 = np.zeros((N, 6, 6))
     M6[:, [0, 1, 2], [0, 1, 2]] = mass.translational
     M6[:, 3:, 3:] = mass.rotational
-    mc = np.zeros((N, 3))
     for s, m in zip(dm.slaves, dm.masters):
         r = model.coords[s] - model.coords[m]
         Ms = np.diag(mass.translational[s])
@@ -117,8 +112,7 @@ def mass_blocks(system):
         M6[m, :3, 3:] += -Ms @ S
         M6[m, 3:, :3] += S @ Ms
         M6[m, 3:, 3:] += mass.rotational[s] - S @ Ms @ S
-        mc[m] += mass.translational[s].mean() * r
-    return M6, M6[:, 3:, 3:].copy(), mc
+    return M6
 
 
 def node_kinds(system, plugin_nodes) -> np.ndarray:
@@ -211,7 +205,7 @@ def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin
     kind = node_kinds(system, plugin_nodes)
     free = ~model.fixed.copy()
     free[dm.rotation_inactive, 3:] = False
-    M6, Jb, mc = mass_blocks(system)
+    M6 = mass_blocks(system)
     sl_ptr = np.zeros(N + 1, np.int64)
     order = np.argsort(dm.masters, kind="stable")
     np.add.at(sl_ptr, dm.masters + 1, 1)
@@ -224,6 +218,6 @@ def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin
         corotational, fdead = corotational_plan(model), f_dead.reshape(N, 6).copy()
     return ExplicitPlan(N=N, kind=kind, free=free, m6=M6, minv=inverse_masses(model, kind, free, M6),
                         sl_ptr=np.cumsum(sl_ptr),
-                        sl_idx=dm.slaves[order], r0=r0, jb=Jb, mc=mc, u0=state0.u.copy(),
+                        sl_idx=dm.slaves[order], r0=r0, u0=state0.u.copy(),
                         th0=rotations.np_log_so3(state0.R), R0=state0.R.copy(), spring=model.springs.copy(),
                         fdead=fdead, corotational=corotational, constant=constant)

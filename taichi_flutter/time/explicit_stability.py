@@ -229,6 +229,11 @@ def stability_bound(system, alpha, beta, truss_axial_force=None, K=None, M=None,
         omega, which = element_frequency_bound(system, truss_axial_force)
     alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
     beta = np.broadcast_to(np.atleast_1d(np.asarray(beta, dtype=float)), alpha.shape)
+    if not omega > 0:  # no stiffness (a free rigid body): only the lagged mass damping limits dt (dt alpha < 2)
+        with np.errstate(divide="ignore"):
+            limit = np.where(alpha > 0, 2.0 / alpha, np.inf)
+        return StabilityBound(0.0, "no stiffness", np.inf, np.zeros(alpha.shape), limit, damping_model,
+                              np.full(alpha.shape, np.inf))
     if damping_model == "rayleigh":
         xi = alpha / (2.0 * omega) + beta * omega / 2.0
         return StabilityBound(omega, which, 2.0 / omega, xi, damped_limit(omega, xi), damping_model,
