@@ -159,30 +159,30 @@ def test_small_suspension_balance_while_growing(geometry):
     """models/small_suspension with the RF forces (live tracker) at 95 and 105 m/s (above its flutter speed,
     undamped and 0.3 %), from 3 deg of torsion in its first torsional mode: over the growth of the first
     5 s (to ~20 deg) ``|W_aero - D - dE|`` is within 1 % of the sum of the absolute per-DOF aerodynamic works
-    (the issue's requirement). Measured: stress stiffening 3e-14 to 1.2e-13 (the discrete identity is exact
-    for a constant tangent: round-off); large deformation 1.4e-4 (0.3 %) and 3.8e-3 (undamped): the
-    linear mode's shape imposed with exact rotations strains the cables to second order, ~5e10 J go into
-    fast cable and hanger motion, and the body-frame gyroscopic/centripetal terms and the turn of the rigid
-    clusters' frame between steps (not in the identity, second order in omega dt) grow with it; at the
-    settled LCO below it is ~1e-6."""
+    (the issue's requirement), and within 1e-7, what the discrete identity holds (docs/explicit-solver.md,
+    "Energy"): round-off of works summed over ~1e4 steps, and in large deformation the fixed-point truncation
+    of the midpoint gyroscopic force (~(omega dt)^4 per step) while the imposed linear mode shape puts ~5e10
+    J into fast cable and hanger motion. Measured: stress stiffening 3e-14 to 1.4e-13, large deformation
+    2.4e-11 (0.3 %) to 3.2e-9 (undamped); the rigid-cluster update before 2026-12-23 (explicit gyroscopic
+    term) gave 1.4e-4 to 3.8e-3 and fails the second bound."""
     solver = _small_suspension_run(geometry, [95.0, 95.0, 105.0, 105.0], [0.0, 0.003, 0.0, 0.003], 5.0, 3.0)
     eb = solver.energy_balance(0.5, 5.0)
     assert not solver.instabilities()
     assert np.all(np.abs(eb.aero_work) > 0) and np.all(eb.kinetic_change != 0)
-    assert np.all(eb.relative_error() <= 0.01), eb.relative_error()
+    assert np.all(eb.relative_error() <= 1e-7), eb.relative_error()
     solver.close()
 
 
 @pytest.mark.slow  # 60 s of small_suspension in large deformation, 4 cases: ~4-6 min on the shared 2 cores
 def test_small_suspension_balance_at_lco():
-    """As above in large deformation over 60 s with 0.3 % damping: the 95 and 105 m/s cases grow to ~20 deg
-    and settle to an LCO of ~2.9 / ~5.7 deg (measured: the last third's amplitude changes by < 10 % per
-    10 s); over the last 20 s (the settled LCO, where the wind's work and the damping's nearly cancel)
-    the balance is within 1 % of the absolute aerodynamic works (measured 7.5e-7 / 8.5e-7 over 42-60 s,
-    wind 3.0e6 / 8.8e6 J against damping 6.3e7 / 6.9e7 J)."""
+    """As above in large deformation over 60 s with 0.3 % damping: the 95 and 105 m/s cases grow to ~23 deg
+    and fall back toward an LCO (largest |rx| 3.0 / 5.7 deg in 50-60 s, still falling 5-15 % per 10 s);
+    over 40-60 s, where the wind's work and the damping's nearly cancel, the balance holds to 1e-7 of the
+    absolute aerodynamic works as above (measured 1.1e-9 / 1.2e-10, wind 4.8e6 / 2.2e7 J against damping
+    7.3e7 / 8.8e7 J; 8.1e-7 / 4.8e-7 with the rigid-cluster update before 2026-12-23)."""
     solver = _small_suspension_run("large-deformation", [95.0, 105.0], [0.003, 0.003], 60.0, 3.0)
     eb = solver.energy_balance(40.0, 60.0)
     assert not solver.instabilities()
     assert np.all(eb.damping > 0) and np.all(eb.aero_work > 0)
-    assert np.all(eb.relative_error() <= 0.01), eb.relative_error()
+    assert np.all(eb.relative_error() <= 1e-7), eb.relative_error()
     solver.close()
