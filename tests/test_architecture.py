@@ -17,10 +17,7 @@ KNOWN_CYCLES: set = set()
 #: (module, private name) uses that wait for the typed interfaces of issue 15 items 1-2 (plan dataclass,
 #: recorder buffers owned by the program, public clock and DofMap / StructuralSystem accessors) or for the
 #: run-layer refactor
-KNOWN_PRIVATE = {
-    ("taichi_flutter.time.explicit_kernels", "_b"),  # issue 15 item 3: kernel split of explicit_kernels
-    ("taichi_flutter.time.explicit_plugins", "_b"),  # issue 15 item 3
-}
+KNOWN_PRIVATE: set = set()
 
 
 #: private attributes of Taichi's that the package sets on purpose (not names of this package's modules)
@@ -186,3 +183,17 @@ def test_model_has_no_solver_code():
     bad = {(m, t) for m, out in edges.items() if m.startswith("taichi_flutter.model") for t in out
            if t.startswith(above)}
     assert not bad, sorted(bad)
+
+
+def test_no_long_function_without_a_reason():
+    """Issue 15: no function of taichi_flutter/ of more than 120 lines unless a comment starting ``# long
+    function:`` within the three lines above its ``def`` (or its decorators) says why."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        lines = path.read_text().split("\n")
+        for node in ast.walk(ast.parse("\n".join(lines))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 120:
+                first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+                if not any(s.strip().startswith("# long function:") for s in lines[max(first - 4, 0):first - 1]):
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}")
+    assert not bad, bad

@@ -124,12 +124,12 @@ def lane_generic(fn):
     return bound
 
 
-def _b(x):
+def bind(x):
     """Bind an expression (or a tuple of them) to Taichi local variables (see :func:`lane_generic`)."""
     return ti_impl.expr_init(x)
 
 
-_b._is_wrapped_kernel = True
+bind._is_wrapped_kernel = True
 
 
 # --- lane-generic algebra (scalars: Taichi scalar or ti.Vector(W) expressions; see module docstring) ----
@@ -216,9 +216,9 @@ def g_vec7(v):
 @lane_generic
 def g_horner(t2, coeffs):
     """Polynomial in ``t2``, coefficients highest power first."""
-    acc = _b(0.0 * t2 + coeffs[0])
+    acc = bind(0.0 * t2 + coeffs[0])
     for c in coeffs[1:]:
-        acc = _b(acc * t2 + c)
+        acc = bind(acc * t2 + c)
     return acc
 
 
@@ -234,13 +234,13 @@ def g_atan2_nonneg(y, x):
     LLVM 15), so the angle comes from ``atan(r)``, ``r = min/max <= 1``, reduced twice by
     ``atan r = 2 atan(r / (1 + sqrt(1 + r^2)))`` to ``r <= tan(pi/16)`` and a 16-term series.
     """
-    swap = _b(y > x)
-    num = _b(ti.select(swap, x, y))
-    den = _b(ti.select(swap, y, x))
-    r = _b(num / ti.select(den > 0.0, den, 1.0))
-    r = _b(r / (1.0 + ti.sqrt(1.0 + r * r)))
-    r = _b(r / (1.0 + ti.sqrt(1.0 + r * r)))
-    a = _b(4.0 * r * g_horner(r * r, _ATAN_SERIES))
+    swap = bind(y > x)
+    num = bind(ti.select(swap, x, y))
+    den = bind(ti.select(swap, y, x))
+    r = bind(num / ti.select(den > 0.0, den, 1.0))
+    r = bind(r / (1.0 + ti.sqrt(1.0 + r * r)))
+    r = bind(r / (1.0 + ti.sqrt(1.0 + r * r)))
+    a = bind(4.0 * r * g_horner(r * r, _ATAN_SERIES))
     return ti.select(swap, 0.5 * np.pi - a, a)
 
 
@@ -251,36 +251,36 @@ def g_log_so3(R, fast=False):
     ``fast``: every lane has an angle below ``SERIES_ANGLE`` (the caller guarantees it): the trace is the
     best pivot and ``atan`` comes from its series (no transcendental call).
     """
-    tr = _b(R[0][0] + R[1][1] + R[2][2])
-    a0 = _b(R[2][1] - R[1][2])
-    a1 = _b(R[0][2] - R[2][0])
-    a2 = _b(R[1][0] - R[0][1])
+    tr = bind(R[0][0] + R[1][1] + R[2][2])
+    a0 = bind(R[2][1] - R[1][2])
+    a1 = bind(R[0][2] - R[2][0])
+    a2 = bind(R[1][0] - R[0][1])
     if fast:
-        w4 = _b(1.0 + tr)  # 4 w^2 (the trace pivot: angle < pi/2)
-        inv = _b(1.0 / ti.sqrt(w4 * w4 + a0 * a0 + a1 * a1 + a2 * a2))
-        w = _b(w4 * inv)
-        v = _b((a0 * inv, a1 * inv, a2 * inv))
-        g = _b((2.0 / w) * g_horner(g_dot(v, v) / (w * w), _ATAN_SERIES))
+        w4 = bind(1.0 + tr)  # 4 w^2 (the trace pivot: angle < pi/2)
+        inv = bind(1.0 / ti.sqrt(w4 * w4 + a0 * a0 + a1 * a1 + a2 * a2))
+        w = bind(w4 * inv)
+        v = bind((a0 * inv, a1 * inv, a2 * inv))
+        g = bind((2.0 / w) * g_horner(g_dot(v, v) / (w * w), _ATAN_SERIES))
         return g_scale(g, v)
-    s01 = _b(R[1][0] + R[0][1])
-    s02 = _b(R[2][0] + R[0][2])
-    s12 = _b(R[2][1] + R[1][2])
-    best = _b(1.0 + tr)
+    s01 = bind(R[1][0] + R[0][1])
+    s02 = bind(R[2][0] + R[0][2])
+    s12 = bind(R[2][1] + R[1][2])
+    best = bind(1.0 + tr)
     col = (best, a0, a1, a2)
     for i, cand in ((0, (a0, None, s01, s02)), (1, (a1, s01, None, s12)), (2, (a2, s02, s12, None))):
-        d = _b(1.0 + 2.0 * R[i][i] - tr)
-        take = _b(d > best)
-        col = _b(tuple(ti.select(take, d if c is None else c, o) for c, o in zip(cand, col)))
-        best = _b(ti.max(best, d))
-    inv = _b(1.0 / ti.sqrt(col[0] * col[0] + col[1] * col[1] + col[2] * col[2] + col[3] * col[3]))
-    sign = _b(ti.select(col[0] < 0.0, -inv, inv))
-    w = _b(col[0] * sign)
-    v = _b((col[1] * sign, col[2] * sign, col[3] * sign))
-    s = _b(ti.sqrt(g_dot(v, v)))
-    small = _b(s < 1e-3 * w)
-    ws = _b(ti.select(small, w, 1.0))
-    r2 = _b((s / ws) * (s / ws))
-    g = _b(ti.select(small, (2.0 / ws) * (1.0 - r2 / 3.0 + r2 * r2 / 5.0),
+        d = bind(1.0 + 2.0 * R[i][i] - tr)
+        take = bind(d > best)
+        col = bind(tuple(ti.select(take, d if c is None else c, o) for c, o in zip(cand, col)))
+        best = bind(ti.max(best, d))
+    inv = bind(1.0 / ti.sqrt(col[0] * col[0] + col[1] * col[1] + col[2] * col[2] + col[3] * col[3]))
+    sign = bind(ti.select(col[0] < 0.0, -inv, inv))
+    w = bind(col[0] * sign)
+    v = bind((col[1] * sign, col[2] * sign, col[3] * sign))
+    s = bind(ti.sqrt(g_dot(v, v)))
+    small = bind(s < 1e-3 * w)
+    ws = bind(ti.select(small, w, 1.0))
+    r2 = bind((s / ws) * (s / ws))
+    g = bind(ti.select(small, (2.0 / ws) * (1.0 - r2 / 3.0 + r2 * r2 / 5.0),
                      2.0 * g_atan2_nonneg(s, w) / ti.select(small, 1.0, s)))
     return g_scale(g, v)
 
@@ -292,10 +292,10 @@ def g_jinv_coef(theta, fast=False):
     series = g_horner(t2, JINV_C_SERIES)
     if fast:
         return series
-    t = _b(ti.sqrt(t2))
-    small = _b(t < SERIES_ANGLE)
-    ts = _b(ti.select(small, 1.0, t))
-    h = _b(0.5 * ts)
+    t = bind(ti.sqrt(t2))
+    small = bind(t < SERIES_ANGLE)
+    ts = bind(ti.select(small, 1.0, t))
+    h = bind(0.5 * ts)
     return ti.select(small, series, 1.0 / (ts * ts) - 0.5 * (ti.cos(h) / ti.sin(h)) / ts)
 
 
@@ -311,7 +311,7 @@ def g_jinv_t_apply(theta, M, fast=False):
 @lane_generic
 def g_beam_local_forces(d_l, L0, EA, GJ, EIy, EIz):
     """Tuple version of :func:`beam_local_forces`."""
-    T = _b(GJ * (d_l[4] - d_l[1]) / L0)
+    T = bind(GJ * (d_l[4] - d_l[1]) / L0)
     ky = 2.0 * EIy / L0
     kz = 2.0 * EIz / L0
     return (EA * d_l[0] / L0, -T, ky * (2.0 * d_l[2] + d_l[5]), kz * (2.0 * d_l[3] + d_l[6]),
@@ -322,10 +322,10 @@ def g_beam_local_forces(d_l, L0, EA, GJ, EIy, EIz):
 def g_local_force(N, m1, m2, q1, q2, l):
     """Tuple version of :func:`_local_force`: blocks ``(f_u2, f_w1, f_w2)`` in frame components."""
     s = g_add(m1, m2)
-    inv_qy = _b(2.0 / (q1[1] + q2[1]))
+    inv_qy = bind(2.0 / (q1[1] + q2[1]))
     eta = 0.5 * (q1[0] + q2[0]) * inv_qy
-    g = _b(0.5 * s[0] * inv_qy)
-    inv_l = _b(1.0 / l)
+    g = bind(0.5 * s[0] * inv_qy)
+    inv_l = bind(1.0 / l)
     fu2 = (N, -s[2] * inv_l, (s[1] + eta * s[0]) * inv_l)
     fw1 = (m1[0] - g * q1[1], m1[1] + g * q1[0], m1[2])
     fw2 = (m2[0] - g * q2[1], m2[1] + g * q2[0], m2[2])
@@ -348,7 +348,7 @@ def g_beam_frame(d, R1, R2, frame0):
     Returns ``(Rr, l, Rb1, Rb2)``: frame (3 rows, columns e1 e2 e3), chord length, and the nodal triads
     relative to the frame ``Rb_i = R_r^T R_i frame0``.
     """
-    l = _b(ti.sqrt(g_dot(d, d)))
+    l = bind(ti.sqrt(g_dot(d, d)))
     e1 = g_scale(1.0 / l, d)
     T1 = g_mm(R1, frame0)
     T2 = g_mm(R2, frame0)
@@ -385,7 +385,7 @@ def g_beam_force_from_frame(Rr, l, Rb1, Rb2, L0, EA, GJ, EIy, EIz, fast=False):
     :func:`g_beam_fast_ok` in between and branch)."""
     th1 = g_log_so3(Rb1, fast)
     th2 = g_log_so3(Rb2, fast)
-    d_l = _b((l - L0, th1[0], th1[1], th1[2], th2[0], th2[1], th2[2]))
+    d_l = bind((l - L0, th1[0], th1[1], th1[2], th2[0], th2[1], th2[2]))
     f_l = g_beam_local_forces(d_l, L0, EA, GJ, EIy, EIz)
     m1 = g_jinv_t_apply(th1, (f_l[1], f_l[2], f_l[3]), fast)
     m2 = g_jinv_t_apply(th2, (f_l[4], f_l[5], f_l[6]), fast)

@@ -50,7 +50,7 @@ from ..fem.damping import DEFAULT_DAMPING_MODEL, kernel_damping
 from ..fem.geometry import Geometry
 from ..fem.state import StructuralState
 from ..fem.system import StructuralSystem
-from .explicit_kernels import N_ENERGY, STEP_CODE0
+from .explicit_recording import N_ENERGY, STEP_CODE0
 from .explicit_plan import SLAVE, ExplicitPlan, explicit_plan
 from .explicit_plugins import cases_from_lanes, lanes_from_cases
 from .explicit_stability import SAFETY, StabilityBound, stability_bound
@@ -338,7 +338,7 @@ class ExplicitSolver:
     lanes : SIMD width (cases per block); default 8, or 1 for a single case (no idle lanes)
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
     layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
-        (:data:`~taichi_flutter.time.explicit_kernels.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on a
+        (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on a
         CPU; ``cooperative`` (all threads on every block: a batch of <= 8 cases on several cores) on request
     threads : CPU threads (default: the cores this process may use); the Taichi runtime's own cap applies
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
@@ -440,7 +440,7 @@ class ExplicitSolver:
         return a, b
 
     def _layout(self, layout, arch, assembly):
-        from .explicit_kernels import LAYOUTS
+        from .explicit_launch import LAYOUTS
 
         if layout == "auto":
             import taichi as ti

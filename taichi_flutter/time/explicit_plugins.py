@@ -28,7 +28,7 @@ import numpy as np
 from .. import backend  # noqa: F401
 import taichi as ti
 
-from ..fem.beam import _b
+from ..fem.beam import bind
 
 
 def lanes_from_cases(values: np.ndarray, n_blocks: int, lanes: int) -> np.ndarray:
@@ -189,7 +189,7 @@ class SyntheticLagStates(NodalForcePlugin):
     @ti.func
     def force(self, b, k, t, q, qd):
         z0 = ti.Vector.zero(ti.f64, self.lanes)
-        acc = _b((z0, z0, z0))
+        acc = bind((z0, z0, z0))
         for s in range(self.state_size):
             p = self.phi[b, k, s]
             for f in ti.static(range(3)):
