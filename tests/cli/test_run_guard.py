@@ -17,8 +17,6 @@ from taichi_flutter.io.output_guard import OutputLock
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models/small_suspension/model.toml"
-pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
-
 
 def base(out, duration="0.6", *extra):  # tests/cli/test_run_cli.py's configuration
     return ["run", str(MODEL), "--geometry", "large-deformation", "--duration", duration, "--dt", "auto",

@@ -101,7 +101,6 @@ def sequential_and_concurrent(tmp_path_factory):
     return seq, con
 
 
-@pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
 def test_concurrent_study_equals_sequential(sequential_and_concurrent):
     """The concurrent study's records equal the sequential study's bit for bit (the same specs, the same code,
     the same lanes: the explicit solver's lanes do not interact and its kernels do no cross-thread reduction,
@@ -137,7 +136,6 @@ def test_concurrent_study_equals_sequential(sequential_and_concurrent):
     assert not (seq / "spectrograms.png").exists() and (seq / "mid_span_histories.png").stat().st_size > 0
 
 
-@pytest.mark.skipif(not MODEL.exists(), reason="no small_suspension model")
 def test_failed_batch_named_others_kept_interrupted_resumed(sequential_and_concurrent, tmp_path, monkeypatch):
     """Two batches on the executor with --reuse: one interrupted after its first checkpoint (t = 5 s of 10), the
     other a spec file that does not parse. BatchesFailed names the broken batch (and its log); the

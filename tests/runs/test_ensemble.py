@@ -5,12 +5,11 @@ bitwise with what ``read_results`` reads from each batch (stacking copies float6
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from taichi_flutter.errors import UserError
 from taichi_flutter.runs.ensemble import CASE_COORDINATES, build_ensemble
 from taichi_flutter.time.results import RecorderData, RunResults, read_results, write_results
-
-xr = pytest.importorskip("xarray")
 
 
 def _batch(k, C=3):

@@ -36,7 +36,6 @@ def test_a_failing_item_gives_case_failed_and_the_others_go_on(processes):
         LocalExecutor(0)
 
 
-@pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
 def test_implicit_case_whose_process_raised_is_a_failed_case(tmp_path, monkeypatch, capsys):
     from taichi_flutter.runs import implicit_driver
 

@@ -23,8 +23,6 @@ MODEL = ROOT / "models/small_suspension/model.toml"
 RF = ROOT / "models/aero/truss_girder_synthetic_rf.toml"
 MID = 6
 
-pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
-
 
 def options(*extra):
     return ["run", str(MODEL), "--geometry", "large-deformation", "--duration", "0.3", "--dt", "auto",

@@ -29,7 +29,6 @@ def study(out, *extra):
 
 
 @pytest.mark.slow  # three quick studies (frequency domain each): ~2-3 min with a warm kernel cache
-@pytest.mark.skipif(not (MODEL.exists() and RF.exists()), reason="no small_suspension or shipped RF model")
 def test_reuse_resumes_an_interrupted_batch(tmp_path, monkeypatch, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
     name = "results_stress-stiffening_xi0.003.h5"

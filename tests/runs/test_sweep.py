@@ -23,15 +23,14 @@ import sys
 import time
 from pathlib import Path
 
+import distributed  # noqa: F401  (a dependency: a broken install fails here, it is not skipped)
 import numpy as np
+import psutil
 import pytest
+import xarray as xr
 
 from taichi_flutter.cli import main
 from taichi_flutter.time.results import read_results
-
-xr = pytest.importorskip("xarray")
-psutil = pytest.importorskip("psutil")
-pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models/small_suspension/model.toml"
@@ -41,8 +40,6 @@ DURATION = "0.1"
 CASE_OPTIONS = ["--perturb", f"mode=V-S-1,amplitude=0.2:0.4:0.2m,node={MID}", "--damping-modes", "V-S-1,V-A-1",
                 "--record", f"nodes={MID},dofs=uz+rx+vz,every=10,name=mid"]
 SWEEP_DAMPINGS = "0.01,0.02"
-
-pytestmark = pytest.mark.skipif(not MODEL.exists(), reason="no models/small_suspension")
 
 
 def _env():

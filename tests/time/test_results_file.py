@@ -224,7 +224,7 @@ def test_every_group_opens_with_xarray(tmp_path):
     """netCDF-4 readers (xarray + h5netcdf) open every group of a results and a checkpoint file with named
     dimensions and coordinates (no phony dimensions, no 'case' looked up in a sibling group), and see the
     same values read_results reads (bitwise: the same HDF5 datasets)."""
-    xr = pytest.importorskip("xarray")
+    import xarray as xr
     res = _results()
     rng = np.random.default_rng(1)
     C, N = 3, 12
