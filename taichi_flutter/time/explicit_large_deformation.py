@@ -12,7 +12,7 @@ from ..fem.beam import FAST_TRACE, g_beam_fast_ok, g_beam_force_from_frame, g_be
 from ..fem.truss import g_truss_force
 from .explicit_launch import PAD, GeometryKernels
 from .explicit_node_ops import NodeOps
-from .explicit_rigid_body import g_cluster_velocity, g_constrained_velocity, g_relative_rotation, local_vars as _vars
+from .explicit_rigid_body import cluster_velocity, g_constrained_velocity, g_relative_rotation, local_vars as _vars
 from .explicit_rigid_body import turned
 
 # long function: a namespace of short ti.funcs (closures over one program's fields and compile-time
@@ -236,8 +236,7 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
             xi0 = _vars([zero() for _ in ti.static(range(6))])  # kind 0: body velocity of the last half step
             xm = _vars([zero() for _ in ti.static(range(6))])
             if kind == 0:  # unconstrained: body-frame Euler-Poincare with the 6x6 rigid-cluster mass
-                xb0, xb1, xbm, v1 = g_cluster_velocity(v, om, net, Rm, mass6(n), minv6(n), alpha, hd, dt,
-                                                       dt * (h - 0.5))
+                xb0, xb1, xbm, v1 = cluster_velocity(v, om, net, Rm, mass6(n), minv6(n), alpha, hd, dt, dt * (h - 0.5))
                 for i in ti.static(range(3)):
                     v[i] = v1[i]
                     om[i] = xb1[3 + i]

@@ -12,7 +12,7 @@ import taichi as ti
 
 from ..fem.beam import g_log_so3, g_mtv, g_mv
 from .explicit_node_ops import NodeOps
-from .explicit_rigid_body import g_exp_so3, g_select3, local_vars as _vars
+from .explicit_rigid_body import exp_so3, g_select3, local_vars as _vars
 
 STEP_CODE0 = 12
 """Recorder channel code of the first step channel (plug-in lift, drag, moment, then the mid-step h', p',
@@ -71,7 +71,7 @@ def recording_kernels(prog, ops: NodeOps) -> Callable:
             v = load3(prog.v, b, n)
             om = load3(prog.w, b, n)
             if prog.kind[n] == 0:
-                vb = g_mv(g_exp_so3([lag * om[i] for i in ti.static(range(3))]), g_mtv(load_R(b, n), v))
+                vb = g_mv(exp_so3([lag * om[i] for i in ti.static(range(3))]), g_mtv(load_R(b, n), v))
                 for i in ti.static(range(3)):
                     u6[i] = vb[i]
             else:

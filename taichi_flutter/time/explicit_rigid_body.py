@@ -121,20 +121,37 @@ def g_select3(k, th):
 
 
 
-@lane_generic
-def g_cluster_velocity(v, om, net, Rm, M6, Minv, alpha, hd, dt, lag):
+@ti.func
+def exp_so3(theta: ti.template()):
+    """``exp([theta]x)`` (3 rows) with a uniform branch: the series when every lane turns by less than
+    ``EXP_FAST_ANGLE``, else Rodrigues (whose sines and cosines cost ~20x the series per lane)."""
+    t2 = theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2]
+    E = [local_vars((0.0 * t2, 0.0 * t2, 0.0 * t2)) for _ in ti.static(range(3))]
+    if t2.max() < EXP_FAST_ANGLE * EXP_FAST_ANGLE:
+        Ex = g_exp_so3(theta, True)
+        for i, j in ti.static(ti.ndrange(3, 3)):
+            E[i][j] = Ex[i][j]
+    else:
+        Ex = g_exp_so3(theta, False)
+        for i, j in ti.static(ti.ndrange(3, 3)):
+            E[i][j] = Ex[i][j]
+    return E
+
+
+@ti.func
+def cluster_velocity(v: ti.template(), om: ti.template(), net: ti.template(), Rm: ti.template(), M6: ti.template(),
+                     Minv: ti.template(), alpha, hd, dt, lag):
     """Velocity update of an unconstrained node of large deformation (with its rigid-link slaves): the
     stored spatial velocity ``v`` (in the frame ``R(n - 1/2) = R exp(-lag Omega)`` of its half step) to
     the body velocity ``xi0 = (V, Omega)``, :func:`g_body_velocity` with the body-frame net force ``(R^T F,
     R^T M)``, and the new translational velocity back to space in the frame ``R(n + 1/2) = R exp(dt/2
     Omega1)``. ``Rm``: the node's rotation at the step. Returns ``(xi0, xi1, xi_m, v1)``."""
-    vb = g_mv(g_exp_so3(tuple(lag * om[i] for i in range(3))), g_mtv(Rm, v))
+    vb = g_mv(exp_so3([lag * om[i] for i in ti.static(range(3))]), g_mtv(Rm, v))
     fb = g_mtv(Rm, (net[0], net[1], net[2]))
     mb = g_mtv(Rm, (net[3], net[4], net[5]))
     xi0 = (vb[0], vb[1], vb[2], om[0], om[1], om[2])
     xi1, xm = g_body_velocity(xi0, (fb[0], fb[1], fb[2], mb[0], mb[1], mb[2]), M6, Minv, alpha, hd)
-    v1 = g_mv(Rm, g_mv(g_exp_so3(tuple(0.5 * dt * xi1[3 + i] for i in range(3))),
-                       (xi1[0], xi1[1], xi1[2])))
+    v1 = g_mv(Rm, g_mv(exp_so3([0.5 * dt * xi1[3 + i] for i in ti.static(range(3))]), (xi1[0], xi1[1], xi1[2])))
     return xi0, xi1, xm, v1
 
 
