@@ -264,6 +264,8 @@ def _integrate(batch, solver, recorders, plugins, dt, n_steps, sb, config, out, 
             ck_steps = max(1, int(round(ck_steps / chunk))) * chunk
     next_ck = [((step0 // ck_steps) + 1) * ck_steps] if ck_steps else None
     n_ckpt = [0]
+    if remaining > 0:  # the stepping kernels compile on first launch: keep that out of the timed loop
+        solver.info["compile_s"] = solver.info.get("compile_s", 0.0) + solver.compile()
     run_t0 = time.perf_counter()
 
     def snapshot(complete: bool):

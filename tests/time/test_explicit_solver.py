@@ -301,3 +301,34 @@ def test_gravity_step_load_on_pinned_cable_beam_matches_static(cable_model):
     extra_sag = ref.state.u[deck, 2] - st0.u[deck, 2]
     got = res.state.u[0, deck, 2] - st0.u[deck, 2]
     np.testing.assert_allclose(got, extra_sag, rtol=0, atol=1e-3 * np.abs(extra_sag).max())
+
+
+
+def test_compile_before_a_run_changes_nothing():
+    """The run layer calls ``ExplicitSolver.compile()`` before its timed loop (so ``run_wall_s`` and
+    ``case_steps_per_s`` exclude the JIT compile): a run after ``compile()`` must equal the same run without
+    it bitwise (same kernels, same lanes): state, clock, recorder samples and the energy account. A linear
+    cantilever: the zero-step launch is the same code in every geometry, and this one compiles in seconds."""
+    model = unit_cantilever(10)
+    system = StructuralSystem(model)
+    modes = modal_analysis(system, 6, geometry="linear")
+    w = modes.omega
+
+    def run(compile_first):
+        rec = Recorder([10], ("uy", "uz"), every=7)
+        solver = ExplicitSolver(system, 2, "linear", damping=(np.array([0.0, 0.02]), w[0], w[4]),
+                                recorders=[rec], energy_every=1)
+        solver.set_state(solver.initial_state(mode=0, amplitude=1e-3, modes=modes))
+        if compile_first:
+            solver.compile()
+        r = solver.run(300, solver.resolve_dt("auto"))
+        return r, solver.step, solver.time, solver.energy_history()
+
+    (ra, sa, ta, ea), (rb, sb, tb, eb) = run(False), run(True)
+    assert (sa, ta) == (sb, tb) == (300, ra.state.t)
+    np.testing.assert_array_equal(ra.state.u, rb.state.u)
+    np.testing.assert_array_equal(ra.state.v, rb.state.v)
+    np.testing.assert_array_equal(ra.recorders[0].data, rb.recorders[0].data)
+    np.testing.assert_array_equal(ea[0], eb[0])
+    np.testing.assert_array_equal(ea[1], eb[1])
+    assert ra.recorders[0].data.shape[1] == 300 // 7 + 1
