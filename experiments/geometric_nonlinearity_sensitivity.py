@@ -20,8 +20,9 @@ Variants (one choice changed at a time):
 
 * ``baseline`` -- the shipped model (hangers tension-only, polar mass on the spine, no static wind load);
 * ``hangers_tc`` -- every hanger tension-compression (:func:`taichi_flutter.bridge.variants.with_hanger_tension_only`):
-  a slack hanger pushes instead of going slack. Our LD growth above ~11 deg is hanger slackening
-  (docs/results.md); this variant tells whether the tension-only law is what drives LD away from SS;
+  a slack hanger pushes instead of going slack; this variant tells whether the tension-only law is what
+  drives LD away from SS (docs/results.md: it was not; and the LD growth above ~11 deg it was first meant to
+  explain was the old LD integrator's energy error, gone since 2026-12-23);
 * ``static_wind_+3``, ``static_wind_-3`` -- a per-speed static wind load (:mod:`taichi_flutter.time.static_wind`,
   added beside the self-excited forces through ``run_explicit(extra_plugins=...)``) at a +-3 deg mean angle of
   attack: the shipped synthetic data have no static coefficients, so C_L = 2 pi a and C_M = pi/2 a (the RF

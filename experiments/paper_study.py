@@ -23,8 +23,10 @@ What it is
   LCO's span-wise shape (from the summary where the study stored it, else recomputed once with
   :func:`~taichi_flutter.study.frequency_cases.frequency_cases` and cached in the study directory).
 
-Cost: the full study 7 min 30 s on the quiet 2-core machine, warm kernel cache, two batches at a time (the
-default; 11 min 20 s one after another: docs/results.md, Run time); ``--quick`` a few minutes; loading a finished study a few seconds.
+Cost: the full study 10 min 32 s on a quiet 2-core Intel Xeon (2.6 GHz), warm kernel cache, two batches at
+a time (the default; 7 min 30 s on an AMD EPYC before the energy-consistent large-deformation update;
+docs/results.md, Run time); a cold cache adds the compiles (~20 min in all there); ``--quick`` a few
+minutes; loading a finished study a few seconds.
 
 Output: this module writes only what :func:`run_study` writes (``summary.json``, ``report.md``, figures,
 ``results_<geometry>_xi<damping>.h5``) and, when recomputed, ``fd_lco_span_xi<damping>.json``.
