@@ -44,11 +44,12 @@ and A_inf with the record's coverage of the attraction time, and the markdown ta
 ``--quick``: models/small_suspension, 95 and 105 m/s, 30 s (a smoke run for the tests, ~2-4 min per variant);
 its numbers are not the paper bridge's.
 
-Cost (paper_1650m, 5 speeds, measured at load 5-7 on the 2-core machine): a batch runs at ~6,500
-case-steps/s, i.e. ~0.8 s wall per simulated second; per variant ~1 min frequency domain + 2 batches. At
-200 s (the table in docs/results.md: ``--duration 200``) a variant took 8.3-9.5 min; the default 150 s
-(static-wind variants 300 s) makes the five ~35 min. A variant whose results match is read back (its
-frequency domain still runs: ~1 min); ``--no-run`` only reads them (seconds).
+Cost (paper_1650m, 5 speeds): per variant ~1 min frequency domain + 2 batches (two at a time; the
+static-wind variants in this process, one after another). With ``--duration 200`` (the table in
+docs/results.md) the five took 59 min on the 2-core Intel Xeon at 2.6 GHz (2026-12-23, warm cache for
+the study's kernels, partly beside other jobs), most of it the static-wind variants' 400 s and their
+cold compiles; the default 150 s takes about three quarters of that. A variant whose results match is
+read back (its frequency domain still runs: ~1 min); ``--no-run`` only reads them (seconds).
 
 Output (``--out``): ``geometric_nonlinearity_sensitivity.json`` and ``.md`` (the table),
 ``geometric_nonlinearity_sensitivity.png``, and per variant its study directory.
