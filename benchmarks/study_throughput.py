@@ -52,6 +52,12 @@ PAPER_DURATION = 300.0
 PAPER_UNDAMPED_CASES = 11  # 24:44:2 m/s (experiments/paper_study.py): 2 blocks of 8 lanes
 
 
+def time_cases_module():
+    from taichi_flutter.study import time_cases
+
+    return time_cases
+
+
 def load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -76,7 +82,15 @@ class SolverFactory:
         return solver
 
 
+OUT_OF_DATE = ("benchmarks/study_throughput.py predates the study's run layer: it swaps "
+               "time_cases.ExplicitSolver and calls the old time_case(model, rf, config, geometry, fd, xi), "
+               "while the study now runs each batch from a BatchPlan spec through run_explicit. It must be "
+               "rewritten on the study's BatchPlans before it measures anything (issue 17, goals 2-3).")
+
+
 def main(argv=None):
+    if not hasattr(time_cases_module(), "ExplicitSolver"):
+        sys.exit(OUT_OF_DATE)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", required=True)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per batch (default 10)")
