@@ -52,12 +52,6 @@ PAPER_DURATION = 300.0
 PAPER_UNDAMPED_CASES = 11  # 24:44:2 m/s (experiments/paper_study.py): 2 blocks of 8 lanes
 
 
-def time_cases_module():
-    from taichi_flutter.study import time_cases
-
-    return time_cases
-
-
 def load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -89,8 +83,7 @@ OUT_OF_DATE = ("benchmarks/study_throughput.py predates the study's run layer: i
 
 
 def main(argv=None):
-    if not hasattr(time_cases_module(), "ExplicitSolver"):
-        sys.exit(OUT_OF_DATE)
+    sys.exit(OUT_OF_DATE)  # the code below is kept as the outline of the rewrite, not run
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", required=True)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per batch (default 10)")

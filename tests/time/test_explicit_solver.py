@@ -303,7 +303,6 @@ def test_gravity_step_load_on_pinned_cable_beam_matches_static(cable_model):
     np.testing.assert_allclose(got, extra_sag, rtol=0, atol=1e-3 * np.abs(extra_sag).max())
 
 
-
 def test_compile_before_a_run_changes_nothing():
     """The run layer calls ``ExplicitSolver.compile()`` before its timed loop (so ``run_wall_s`` and
     ``case_steps_per_s`` exclude the JIT compile): a run after ``compile()`` must equal the same run without
