@@ -66,6 +66,23 @@ def cache_unusable(path) -> str | None:
     return cannot_write_in(path)
 
 
+def machine_cores() -> int:
+    """Cores this process may use (its CPU affinity, else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def cpu_threads() -> int:
+    """Threads Taichi's CPU runtime runs a parallel loop on: its cap (``cpu_max_num_threads``, or the
+    ``TI_CPU_MAX_NUM_THREADS`` it read) and at most :func:`machine_cores`. Taichi initialised first."""
+    import taichi as ti
+
+    cap = int(ti.lang.impl.current_cfg().cpu_max_num_threads or machine_cores())
+    return max(1, min(cap, machine_cores()))
+
+
 def init(arch: str = "cpu", cpu_max_num_threads: int | None = None):
     """Initialise Taichi once (float64). Returns the ``taichi`` module.
 

@@ -8,10 +8,14 @@ import pytest
 
 @pytest.fixture(scope="session", autouse=True)
 def taichi_session():
-    """Initialise Taichi once per test session (float64, CPU)."""
+    """Initialise Taichi once per test session (float64, CPU), each pytest-xdist worker with its share of the
+    cores (as the Dask executor gives each batch): solvers of the default layout pick the one a machine of
+    that many cores would, and no worker spins threads on cores another worker is using (the
+    ``cooperative`` layout is several times slower oversubscribed; docs/explicit-solver.md)."""
     from taichi_flutter import backend
 
-    return backend.init("cpu")
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    return backend.init("cpu", cpu_max_num_threads=max(1, backend.machine_cores() // workers))
 
 
 @pytest.fixture()

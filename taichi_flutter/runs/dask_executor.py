@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from taichi_flutter.backend import machine_cores
 from taichi_flutter.errors import UserError
 from taichi_flutter.runs.executor import CaseFailed
 from taichi_flutter.runs.explicit_driver import checkpoint_path
@@ -75,14 +76,6 @@ class BatchOutcome:
 
 class BatchCrashed(RuntimeError):
     """The batch subprocess died (signal or unexpected exit code): Dask retries the task."""
-
-
-def machine_cores() -> int:
-    """Cores this process may use (its CPU affinity, else ``os.cpu_count()``)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def batch_is_done(output: Path, spec_sha256: str) -> tuple[bool, int]:

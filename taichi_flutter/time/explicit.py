@@ -36,7 +36,6 @@ Example::
 
 from __future__ import annotations
 
-import os
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -338,9 +337,10 @@ class ExplicitSolver:
     lanes : SIMD width (cases per block); default 8, or 1 for a single case (no idle lanes)
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
     layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
-        (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on a
-        CPU; ``cooperative`` (all threads on every block: a batch of <= 8 cases on several cores) on request
-    threads : CPU threads (default: the cores this process may use); the Taichi runtime's own cap applies
+        (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA; on a CPU
+        ``cooperative`` (every thread on the block) for one case block, else ``blocks``
+    threads : CPU threads (default :func:`taichi_flutter.backend.cpu_threads`: Taichi's thread cap, at
+        most the cores this process may use)
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
     rotary_floor : see :func:`taichi_flutter.fem.mass.lumped_mass`
     chunk : most steps per kernel launch (recorder buffers hold one chunk; read back after each)
@@ -368,7 +368,7 @@ class ExplicitSolver:
             raise ValueError(f"assembly must be 'gather' or 'scatter', got {assembly!r}")
         self.lanes = int(lanes) if lanes is not None else (1 if self.n_cases == 1 else 8)
         self.n_blocks = -(-self.n_cases // self.lanes)
-        self.threads = int(threads) if threads is not None else len(os.sched_getaffinity(0))
+        self.threads = int(threads) if threads is not None else backend.cpu_threads()
         self.layout = self._layout(layout, arch, assembly)
         self.load_case = load_case
         self.verbose = verbose
@@ -447,10 +447,10 @@ class ExplicitSolver:
 
             if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda:  # the backend actually running
                 return "parallel"
-            # not "cooperative" for a single block: on the shared, oversubscribed 2-core machine it ran at
-            # 0.3-0.8x of "blocks" (a thread waits whenever its partner is descheduled mid-item); it is
-            # there for a quiet machine (docs/explicit-solver.md)
-            return "blocks"
+            # one case block (<= 8 cases): every thread on it (1.6-1.7x of "blocks" on a quiet 2-core
+            # machine), on any number of threads, so that a batch gets the same arithmetic wherever it runs
+            # (docs/explicit-solver.md, Performance layout)
+            return "cooperative" if self.n_blocks == 1 else "blocks"
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be 'auto' or one of {LAYOUTS}, got {layout!r}")
         return layout

@@ -168,19 +168,21 @@ def launch_kernels(prog, ops: NodeOps, geometry: GeometryKernels, record: Callab
         that starts late or never only leaves more items to the others (no barrier, no deadlock)."""
         prog.claim[0] = 0
         prog.done[0] = 0
-        ti.loop_config(block_dim=1)
-        for tid in range(NT):
-            total = n_steps * P + record_end * REC
-            it = ti.atomic_add(prog.claim[0], 1)
-            while it < total:
-                s = it // P
-                r = it % P
-                start = s * P + phase_start(r)
-                while ti.atomic_add(prog.done[0], 0) < start:
-                    pass
-                work_item(r, s, dt, t0, step0, first, chunk0)
-                ti.atomic_add(prog.done[0], 1)
+        # padded as in ``advance``: Taichi's CPU runtime runs a loop of a few iterations on one thread,
+        # whatever its block_dim (``for tid in range(NT)`` did: measured, one core busy)
+        for p in range(NT * PAD):
+            if p % PAD == 0:
+                total = n_steps * P + record_end * REC
                 it = ti.atomic_add(prog.claim[0], 1)
+                while it < total:
+                    s = it // P
+                    r = it % P
+                    start = s * P + phase_start(r)
+                    while ti.atomic_add(prog.done[0], 0) < start:
+                        pass
+                    work_item(r, s, dt, t0, step0, first, chunk0)
+                    ti.atomic_add(prog.done[0], 1)
+                    it = ti.atomic_add(prog.claim[0], 1)
 
     @ti.kernel
     def step_parallel(s: ti.i32, dt: ti.f64, t0: ti.f64, step0: ti.i32, first: ti.i32, chunk0: ti.i32):

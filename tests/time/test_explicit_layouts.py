@@ -20,6 +20,26 @@ def cable_model():
     return cable_beam()
 
 
+def run_layout(model, geometry: str, layout: str, threads: int) -> tuple:
+    """500 steps of three cases (one pushed off the bound) in ``layout`` on ``threads`` threads: final u, R,
+    v, the recorder's samples, the instabilities and the first energy samples."""
+    system = StructuralSystem(model)
+    node = int(model.groups["deck"][3])
+    C = 3
+    F = np.zeros((C, 1, 6))
+    F[:, 0, 2] = [-2e4, 3e4, 0.0]
+    F[2, 0, 2] = 1e12  # case 2 leaves the bound
+    rec = Recorder([node], ("uz", "rx", "vz", "lift", "hdot"), every=7)
+    solver = ExplicitSolver(system, C, geometry, load_case="dead", rayleigh=([0.05, 0.1, 0.05], [1e-3, 2e-3, 1e-3]),
+                            plugins=[ConstantNodalForce([node], F)], recorders=[rec], bound=5.0, layout=layout,
+                            threads=threads, energy_every=5)
+    assert solver.layout == layout
+    res = solver.run(500, solver.resolve_dt("auto"), state=solver.initial_state(mode=0, amplitude=0.05))
+    assert len(res.instabilities) == 1 and res.instabilities[0].case == 2
+    return (res.state.u, res.state.R, res.state.v, rec.data, [(i.case, i.step, i.node) for i in res.instabilities],
+            solver.energy_history()[1][:2])
+
+
 @pytest.mark.parametrize("geometry", ["large-deformation", "stress-stiffening"])
 def test_layouts_are_bitwise_equal(cable_model, geometry):
     """Same final state, recorder samples (step channels of the plug-in force included), energy account (to
@@ -27,30 +47,14 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
     (per-case coefficients) and a nodal-force plug-in.
 
     ``cooperative`` on 1 and on 2 threads and ``parallel`` are bitwise equal (``array_equal``: the same
-    operations in the same order). ``blocks`` (today's thread-per-block path) agrees to 1e-10 of the
+    operations in the same order; the session's Taichi may have one thread, then the next test races two). ``blocks`` (today's thread-per-block path) agrees to 1e-10 of the
     largest displacement, not bitwise: Taichi compiles with fast math, so LLVM contracts multiply-adds into
     FMAs where it sees fit in each kernel (1-ulp differences after the first step on a few nodes, ~3e-17 m;
     with ``fast_math=False`` the two are bitwise equal over these 500 steps, measured). A 1-ulp (2e-16)
     difference per step grows here through the slack/taut switching of the tension-only hangers and the
     case pushed off the bound: measured 2.3e-11 of the largest displacement after 500 steps."""
-    system = StructuralSystem(cable_model)
-    node = int(cable_model.groups["deck"][3])
-    C = 3
-    F = np.zeros((C, 1, 6))
-    F[:, 0, 2] = [-2e4, 3e4, 0.0]
-    F[2, 0, 2] = 1e12  # case 2 leaves the bound
-    out = {}
-    for layout, threads in (("blocks", 1), ("cooperative", 1), ("cooperative", 2), ("parallel", 2)):
-        rec = Recorder([node], ("uz", "rx", "vz", "lift", "hdot"), every=7)
-        solver = ExplicitSolver(system, C, geometry, load_case="dead", rayleigh=([0.05, 0.1, 0.05], [1e-3, 2e-3, 1e-3]),
-                                plugins=[ConstantNodalForce([node], F)], recorders=[rec], bound=5.0, layout=layout,
-                                threads=threads, energy_every=5)
-        assert solver.layout == layout
-        dt = solver.resolve_dt("auto")
-        res = solver.run(500, dt, state=solver.initial_state(mode=0, amplitude=0.05))
-        out[layout, threads] = (res.state.u, res.state.R, res.state.v, rec.data, [(i.case, i.step, i.node) for i in res.instabilities],
-                                solver.energy_history()[1][:2])
-        assert len(res.instabilities) == 1 and res.instabilities[0].case == 2
+    out = {(layout, threads): run_layout(cable_model, geometry, layout, threads)
+           for layout, threads in (("blocks", 1), ("cooperative", 1), ("cooperative", 2), ("parallel", 2))}
     ref = out["cooperative", 1]
     for key in (("cooperative", 2), ("parallel", 2)):
         for a, b in zip(ref[:4], out[key][:4]):
@@ -69,11 +73,53 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
 
 
 def test_auto_layout(cable_model):
-    """``auto`` on the CPU: ``blocks`` whatever the number of blocks (``cooperative`` was slower than
-    ``blocks`` on the shared 2-core machine, docs/explicit-solver.md); ``cooperative`` on request."""
+    """``auto`` on the CPU: ``cooperative`` for one case block (<= 8 cases) on any number of threads (the same
+    arithmetic wherever the batch runs), else ``blocks``; the default threads are Taichi's thread cap
+    (:func:`taichi_flutter.backend.cpu_threads`)."""
+    from taichi_flutter import backend
+
     system = StructuralSystem(cable_model)
-    assert ExplicitSolver(system, 8, "linear", threads=2).layout == "blocks"
-    assert ExplicitSolver(system, 16, "linear", threads=2).layout == "blocks"
-    assert ExplicitSolver(system, 8, "linear", threads=2, layout="cooperative").layout == "cooperative"
+    for threads in (1, 2, 4):
+        assert ExplicitSolver(system, 8, "linear", threads=threads).layout == "cooperative"
+        assert ExplicitSolver(system, 16, "linear", threads=threads).layout == "blocks"
+    assert ExplicitSolver(system, 1, "linear", threads=2).layout == "cooperative"
+    assert ExplicitSolver(system, 8, "linear", threads=2, layout="blocks").layout == "blocks"
+    assert ExplicitSolver(system, 8, "linear").threads == backend.cpu_threads()
     with pytest.raises(ValueError, match="layout must be"):
         ExplicitSolver(system, 8, "linear", layout="threads")
+
+
+_TWO_THREADS = """
+import sys
+import numpy as np
+sys.path[:0] = [{root!r}, {tests!r}]
+from taichi_flutter import backend
+backend.init("cpu", cpu_max_num_threads=2)
+from test_explicit_layouts import run_layout
+from test_explicit_solver import cable_beam
+model = cable_beam()
+one, two = (run_layout(model, "large-deformation", "cooperative", threads) for threads in (1, 2))
+for a, b in zip(one[:4], two[:4]):
+    assert np.array_equal(a, b)
+assert one[4] == two[4] and np.array_equal(one[5], two[5])
+print("bitwise equal on a 2-thread runtime")
+"""
+
+
+def test_cooperative_on_a_two_thread_runtime_is_bitwise_equal_to_one_thread():
+    """The test session gives each pytest-xdist worker its share of the cores, so that ``cooperative`` above
+    may run its two threads' items on one: here a process of its own with Taichi on 2 threads, where the
+    threads really race for the items of every step, gives the 1-thread result bit for bit."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from taichi_flutter import backend
+
+    if backend.machine_cores() < 2:
+        pytest.skip("one core: two threads cannot run at once")
+    here = Path(__file__).resolve().parent
+    code = _TWO_THREADS.format(root=str(here.parents[1]), tests=str(here))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "bitwise equal" in r.stdout
