@@ -206,6 +206,8 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
 
     bound, omega_bound = state_bounds(model)
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
+    if spec.layout is not None:
+        extra["layout"] = spec.layout
     step_every = [r.every for r in recorders if r.step_channels]
     if step_every:  # the applied forces are recorded: the energy account at their rate (docs/results-file.md)
         extra["energy_every"] = min(step_every)

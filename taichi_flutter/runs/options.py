@@ -30,7 +30,7 @@ BATCH_OPTIONS = {"model": None, "geometry": "large-deformation", "duration": Non
                  "rho": DEFAULT_AIR_DENSITY, "frozen_amplitude": None, "record": None, "load_case": None,
                  "modes": DEFAULT_MODES, "checkpoint_every": None, "arch": "cpu", "integrator": "explicit",
                  "newmark_gamma": None, "newmark_beta": None, "hht_alpha": None, "rho_inf": None, "newton": None,
-                 "predictor": None, "damping_model": None}
+                 "predictor": None, "damping_model": None, "layout": None}
 
 
 def register_batch_options(p):
@@ -61,6 +61,10 @@ def register_batch_options(p):
                    help="how the explicit solver applies the Rayleigh stiffness term: lowpass (default: beta K v "
                         "through a first-order low-pass filter, so the time step stays the undamped one) or "
                         "rayleigh (beta K v as it is: the step shrinks with beta; docs/explicit-solver.md)")
+    p.add_argument("--layout", default=None, metavar="LAYOUT",
+                   help="how the explicit solver's CPU threads share a batch: blocks (a thread per block of 8 "
+                        "cases), cooperative (every thread on every block) or parallel (the GPU's); default: the "
+                        "solver's choice (docs/explicit-solver.md, Performance layout)")
     p.add_argument("--rf", default=None, metavar="RF.toml",
                    help="rational-function aerodynamic model: self-excited forces on the deck (needs --speeds)")
     p.add_argument("--speeds", default=None, help="mean wind speeds (m/s): start:stop:step or a comma list; one "
@@ -291,7 +295,7 @@ def spec_from_args(args) -> RunSpec:
                    geometry=args.geometry, integrator=integrator, dt=dt, load_case=args.load_case, wind=wind,
                    damping_modes=damping_modes, recorders=records, modes=int(args.modes),
                    checkpoint_every=args.checkpoint_every, arch=args.arch,
-                   damping_model=getattr(args, "damping_model", None))
+                   damping_model=getattr(args, "damping_model", None), layout=getattr(args, "layout", None))
     return check_spec(spec)
 
 

@@ -153,7 +153,7 @@ def explicit_results(batch: Batch, solver, recorders, dt: float, n_steps: int, s
         "omega_max_bound": float(sb.omega_max), "omega_max_bound_where": sb.which,
         "duration": float(n_steps * dt), "n_steps": int(n_steps), "n_cases": int(C),
         "step": int(solver.step), "time": float(solver.time),
-        "lanes": int(solver.lanes),
+        "lanes": int(solver.lanes), "layout": solver.layout, "threads": int(solver.threads),
         "wall_s_total": float(timing.wall_total), "run_wall_s": float(timing.run_wall),
         "case_steps_per_s": float(timing.case_steps / max(timing.run_wall, 1e-12)) if timing.case_steps else 0.0,
         "compile_s": float(solver.info.get("compile_s", 0.0)),

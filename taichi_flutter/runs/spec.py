@@ -42,7 +42,7 @@ OPTION_OF = {
     "integrator.newmark_beta": "--newmark-beta", "integrator.hht_alpha": "--hht-alpha",
     "integrator.rho_inf": "--rho-inf", "integrator.newton": "--newton", "integrator.predictor": "--predictor",
     "wind.rf": "--rf", "wind.air_density": "--rho", "wind.frozen_amplitude": "--frozen-amplitude",
-    "recorders": "--record",
+    "recorders": "--record", "layout": "--layout",
 }
 _SCHEME_OF = {"newmark_gamma": "newmark", "newmark_beta": "newmark", "hht_alpha": "hht",
               "rho_inf": "generalized-alpha"}
@@ -111,7 +111,8 @@ class RunSpec:
     ``dt`` is ``"auto"`` (explicit only: 0.8 x the damped critical step) or seconds; ``recorders=()`` takes
     :func:`taichi_flutter.runs.recorders.default_recorders`; ``load_case=None`` takes ``dead`` where the model
     has it and a saved initial state; ``damping_modes`` are the two modes of the cases' damping ratios
-    (labels or 1-based numbers); ``damping_model=None`` is the solver's default; ``start_motions`` (with its
+    (labels or 1-based numbers); ``damping_model=None`` and ``layout=None`` are the solver's defaults
+    (``layout``: how the explicit solver's threads share the work, ``docs/explicit-solver.md``); ``start_motions`` (with its
     SHA-256) is the file of the flutter-branch motions of the cases with ``start = "lco"``
     (:mod:`taichi_flutter.runs.starts`). ``origin`` (the spec file, or "" for one built from options) only
     names fields in messages.
@@ -132,6 +133,7 @@ class RunSpec:
     checkpoint_every: float | None = None
     arch: str = "cpu"
     damping_model: str | None = None
+    layout: str | None = None
     start_motions: str | None = None
     start_motions_sha256: str | None = None
     origin: str = field(default="", compare=False, repr=False)
@@ -171,7 +173,7 @@ class RunSpec:
              "geometry": self.geometry, "dt": self.dt, "duration": self.duration, "load_case": self.load_case,
              "modes": self.modes, "arch": self.arch, "checkpoint_every": self.checkpoint_every,
              "damping_modes": list(self.damping_modes) if self.damping_modes is not None else None,
-             "damping_model": self.damping_model, "start_motions": self.start_motions,
+             "damping_model": self.damping_model, "layout": self.layout, "start_motions": self.start_motions,
              "start_motions_sha256": self.start_motions_sha256,
              "integrator": _drop_none({f.name: getattr(self.integrator, f.name) for f in fields(IntegratorSpec)})}
         if self.wind is not None:
@@ -292,6 +294,15 @@ def check_spec(spec: RunSpec) -> RunSpec:
         if spec.damping_model not in DAMPING_MODELS:
             raise UserError(f"{w('damping_model', spec.damping_model)}: unknown damping model (use "
                             f"{', '.join(DAMPING_MODELS)}; docs/explicit-solver.md)")
+    if spec.layout is not None:
+        from taichi_flutter.time.explicit_launch import LAYOUTS
+
+        if spec.layout not in LAYOUTS:
+            raise UserError(f"{w('layout', spec.layout)}: unknown kernel layout (use {', '.join(LAYOUTS)}, or leave "
+                            f"it out for the solver's choice; docs/explicit-solver.md)")
+        if spec.integrator.implicit:
+            raise UserError(f"{w('layout', spec.layout)}: the explicit solver's kernel layout; "
+                            f"{w('integrator.name')} {spec.integrator.name} has none (leave it out)")
     return spec
 
 
@@ -350,7 +361,7 @@ def _check_integrator(spec: RunSpec):
 # reading
 # ------------------------------------------------------------------------------------------------------
 _TOP = {"spec_version", "model", "model_sha256", "geometry", "dt", "duration", "load_case", "modes", "arch",
-        "checkpoint_every", "damping_modes", "damping_model", "integrator", "wind", "recorders", "cases",
+        "checkpoint_every", "damping_modes", "damping_model", "layout", "integrator", "wind", "recorders", "cases",
         "start_motions", "start_motions_sha256"}
 _BATCH_ONLY = {"geometry", "integrator", "dt", "model", "duration", "load_case", "arch"}
 _CASE = {"wind_speed", "damping_ratio", "rayleigh_alpha", "rayleigh_beta", "start", "start_amplitude", "perturbation"}
@@ -443,7 +454,8 @@ def load_spec(path) -> RunSpec:
                    dt=dt, load_case=top.get("load_case", (str,)), wind=wind, damping_modes=damping_modes,
                    recorders=recorders, modes=top.get("modes", (int,), DEFAULT_MODES), arch=top.get("arch", (str,), "cpu"),
                    checkpoint_every=top.get("checkpoint_every", (float,)),
-                   damping_model=top.get("damping_model", (str,)), start_motions=starts,
+                   damping_model=top.get("damping_model", (str,)), layout=top.get("layout", (str,)),
+                   start_motions=starts,
                    start_motions_sha256=top.get("start_motions_sha256", (str,)), origin=str(path))
     return check_spec(spec)
 

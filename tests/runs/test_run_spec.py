@@ -63,6 +63,26 @@ def test_damping_model_option_is_carried_by_the_spec_to_the_solver(tmp_path):
     assert read_results(out).attrs["damping_model"] == "rayleigh"
 
 
+def test_layout_option_is_carried_by_the_spec_to_the_solver(tmp_path, capsys):
+    """``--layout cooperative`` is a spec field (another hash; absent, the TOML has no ``layout`` key, so the
+    hashes of earlier specs stand); the results file names the layout and threads the solver ran."""
+    default, coop = tmp_path / "default.toml", tmp_path / "coop.toml"
+    assert main(options("--write-spec", str(default))) == 0
+    assert main(options("--layout", "cooperative", "--write-spec", str(coop))) == 0
+    a, b = load_spec(default), load_spec(coop)
+    assert a.layout is None and "layout" not in default.read_text()
+    assert b.layout == "cooperative" and a.sha256() != b.sha256()
+    out = tmp_path / "coop.h5"
+    assert main(["run", "--spec", str(coop), "-o", str(out), "--quiet"]) == 0
+    attrs = read_results(out).attrs
+    assert attrs["layout"] == "cooperative" and attrs["threads"] >= 1
+    capsys.readouterr()
+    hht = options("--integrator", "hht", "--dt", "0.05", "--layout", "blocks", "--write-spec", str(tmp_path / "h.toml"))
+    assert main(hht) == 2
+    err = capsys.readouterr().err
+    assert "--layout blocks" in err and "has none" in err, err
+
+
 def test_implicit_options_and_their_spec_give_identical_records(tmp_path):
     """The same for an implicit integrator (HHT, its parameters in the spec; cases in this process)."""
     spec_file = tmp_path / "hht.toml"
@@ -164,6 +184,7 @@ BAD = [
     ('modes = 20', 'modes = 20\nstart_motions = "none.npz"\nstart_motions_sha256 = "x"',
      ["start_motions = 'none.npz'", "no such file"]),
     ('modes = 20', 'modes = 20\ndamping_model = "viscous"', ["damping_model = 'viscous'", "unknown damping model"]),
+    ('modes = 20', 'modes = 20\nlayout = "diagonal"', ["layout = 'diagonal'", "unknown kernel layout"]),
 ]
 
 
