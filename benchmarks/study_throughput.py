@@ -1,33 +1,43 @@
-"""Throughput of the paper study's own time-domain batches (issue 17): paper_1650m, the shipped truss RF
-model with the live amplitude tracker, the study's recorders, every case started in the frequency-domain
-LCO (4-13 deg), stress stiffening and large deformation, undamped and at 0.3 %, C = 8 and 16.
+"""Throughput of the paper study's own time-domain batches (issue 17) on paper_1650m: the study's run specs
+(:func:`taichi_flutter.study.time_cases.plan_batch`: the shipped truss RF model with the live amplitude
+tracker, the study's recorders and applied-force recording, every case started in the frequency-domain
+LCO at 4-13 deg), each run as the study runs a batch concurrently (:func:`taichi_flutter.runs.dask_executor.
+run_batch`: ``taichi-flutter run --spec`` in a subprocess), stress stiffening and large deformation,
+undamped and at 0.3 %.
 
-    python benchmarks/study_throughput.py --json OUT.json [--duration 10] [--cases 8 16]
-        [--geometries stress-stiffening large-deformation] [--dampings 0 0.003] [--repeat 2] [--threads 2]
+    python benchmarks/study_throughput.py --json OUT.json [--duration 10] [--repeat 2] [--threads 2]
+        [--geometries stress-stiffening large-deformation] [--warm-cache] [--workdir DIR]
 
-Every batch runs through :func:`taichi_flutter.study.time_cases.time_case` (the study's own code: RF
-plug-in, tracker, recorders, LCO start via :mod:`taichi_flutter.time.flutter_start`); the frequency domain
-through :func:`taichi_flutter.study.frequency_cases.frequency_cases` (16 speeds, 29-44 m/s; C = 8 takes
-every other one, 30-44 m/s, the paper's damped speeds). The solver the study builds is wrapped to compile
-its kernels before the timed run (:meth:`ExplicitSolver.compile`) and, for C = 8, to force the layout:
-``cooperative`` (both cores on one block) and ``blocks`` (the default: one thread per block), run
-alternately ``--repeat`` times, so ``single_block_speedup`` is a ratio measured under the same load.
-CPU seconds of this process are recorded too (``case_steps_per_cpu_s``: less sensitive to the load of a
-shared machine than the wall clock; for ``cooperative`` they include the waiting threads' spinning).
+Batches (the study's own, ``experiments/paper_study.py``'s configuration with ``--duration`` simulated
+seconds instead of 300):
 
-``compile_s``: solver build + kernel compile of each configuration in this process, whose Taichi offline
-cache is a fresh temporary directory (cold: kernels shared with an earlier configuration, Taichi's small
-helpers, are not compiled twice); ``--warm-cache`` uses ``$TI_OFFLINE_CACHE_FILE_PATH`` instead.
+* ``one_block``, C = 8: the paper's damped speeds 30:44:2 m/s, undamped and at 0.3 % (the study's damped
+  batch), in the layouts ``cooperative`` (every thread on the one block) and ``blocks`` (one thread),
+  alternately ``--repeat`` times, so that ``single_block_speedup`` is a ratio measured under the same load;
+* ``study``, C = 11: the study's undamped batch, 24:44:2 m/s (two blocks of 8 lanes: the cost of C = 16,
+  since idle lanes compute as the others; ``auto`` layout: ``blocks``, a thread per block).
 
-Reported per configuration: case-steps/s, wall seconds per simulated second (the batch) and per case,
-dt, compile_s and the load average. JSON keys (large deformation, C = 8, ``blocks``, best of the repeats):
-``undamped_s_per_sim_s``, ``damped_s_per_sim_s``, ``damped_cost_ratio``, ``single_block_speedup`` (C = 8,
-cooperative / blocks, the median of the alternating pairs; per geometry and damping in
-``single_block_speedups``), ``damped_cost_ratio_cpu`` (the same from CPU seconds), ``full_study_minutes_predicted``
-(``experiments/paper_study.py``: per geometry an 11-case undamped batch -- 2 blocks, timed as C = 16 -- and
-an 8-case damped batch, 300 s each, plus their compile and the frequency domain measured here),
-``rayleigh_damped_s_per_sim_s_predicted`` (the same batch with ``damping_model="rayleigh"``: its step
-from the Rayleigh limit, the cost per step measured here), ``per_configuration``.
+``--model``, ``--aero``, ``--speeds``, ``--damped-speeds``, ``--dampings``, ``--modes`` run the same on
+another model (the test suite's smoke run: models/small_suspension, a fraction of a second).
+
+The kernels compile before the time loop (the driver's :meth:`ExplicitSolver.compile`), so ``run_wall_s``
+of each results file is the time loop alone and ``compile_s`` the solver build and compile. The first run
+of each configuration gets a fresh, empty Taichi offline cache (cold ``compile_s``; ``--warm-cache``: the
+user's cache instead), the repeats reuse it (warm).
+
+JSON keys (large deformation, ``one_block``, the layout ``auto`` picks with ``--threads``, median of the repeats):
+``undamped_s_per_sim_s``, ``damped_s_per_sim_s``, ``damped_cost_ratio``; ``single_block_speedup`` (one block,
+blocks / cooperative wall time, median of the alternating pairs; per geometry and damping in
+``single_block_speedups``); ``rayleigh_damped_s_per_sim_s_predicted`` (the damped batch with
+``damping_model = "rayleigh"``: its stability limit's step at the cost per step measured here);
+``full_study_minutes_predicted`` (below); ``compile_s`` (cold, per configuration); ``per_configuration``.
+
+The prediction of ``experiments/paper_study.py``: the frequency domain (timed here: the same configuration)
+plus the four batches of 300 s on ``machine_cores()`` workers of one Taichi thread each, longest first (the
+study's Dask executor), each batch its blocks one after another at the cost of a block beside another
+running block (the ``study`` run: two blocks at once) plus the batch's process overhead (subprocess, modal
+analysis, kernel-cache load, results write: the warm runs' wall time outside the time loop). The study's
+post-processing (analysis, figures) is not in it.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,136 +58,152 @@ sys.path.insert(0, str(ROOT))
 
 MODEL = ROOT / "models" / "paper_1650m" / "model.toml"
 RF = ROOT / "models" / "aero" / "truss_girder_synthetic_rf.toml"
-SPEEDS_16 = np.arange(29.0, 44.5, 1.0)
-PAPER_DURATION = 300.0
-PAPER_UNDAMPED_CASES = 11  # 24:44:2 m/s (experiments/paper_study.py): 2 blocks of 8 lanes
 
 
 def load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-class SolverFactory:
-    """Stands in for ``ExplicitSolver`` inside ``time_cases``: the study's own arguments, plus ``extra``
-    (layout), and the kernels compiled before the study times its run."""
+def run_one(plan, layout, name: str, workdir: Path, threads: int, cache: str) -> dict:
+    """One batch through the study's concurrent path; the timing attributes of its results file."""
+    from taichi_flutter.runs.dask_executor import BatchTask, run_batch
+    from taichi_flutter.runs.spec import check_spec, dump_spec
+    from taichi_flutter.time.results import read_results
 
-    def __init__(self, solver_class, **extra):
-        self.solver_class = solver_class
-        self.extra = extra
-        self.compile_s = None
-        self.solver = None
+    spec = check_spec(plan.spec.with_(layout=layout)) if layout else plan.spec
+    spec_path = dump_spec(spec, workdir / f"{name}.spec.toml")
+    out = workdir / f"{name}.h5"
+    out.unlink(missing_ok=True)
+    before = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = cache
+    try:
+        load0 = os.getloadavg()[0]
+        outcome = run_batch(BatchTask(name, spec_path, spec.sha256(), out, len(spec.cases)), threads=threads)
+    finally:
+        if before is None:
+            os.environ.pop("TI_OFFLINE_CACHE_FILE_PATH", None)
+        else:
+            os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = before
+    if not outcome.ok:
+        raise RuntimeError(f"{name}: {outcome.error or outcome.returncode} (log {out.with_suffix('.log')})")
+    a = read_results(out).attrs
+    sim = float(a["n_steps"]) * float(a["dt"])
+    return dict(layout=str(a["layout"]), threads=int(a["threads"]), dt=float(a["dt"]), steps=int(a["n_steps"]),
+                simulated_s=sim, run_wall_s=float(a["run_wall_s"]), compile_s=float(a["compile_s"]),
+                process_wall_s=float(outcome.wall_s), case_steps_per_s=float(a["case_steps_per_s"]),
+                wall_s_per_sim_s=float(a["run_wall_s"]) / sim,
+                wall_s_per_sim_s_per_case=float(a["run_wall_s"]) / sim / len(spec.cases),
+                damping_model=str(a["damping_model"]), load_average_before=load0,
+                load_average_after=os.getloadavg()[0],
+                start_amplitude_deg=[round(float(np.rad2deg(c.start_amplitude)), 2) for c in spec.cases],
+                start=[c.start for c in spec.cases])
 
-    def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        solver = self.solver_class(*args, **kwargs, **self.extra)
-        solver.compile()
-        self.compile_s = time.perf_counter() - t0
-        self.cpu0 = time.process_time()
-        self.solver = solver
-        return solver
 
+def rayleigh_dt(model, plan) -> float:
+    """dt='auto' of ``plan``'s batch with ``damping_model = "rayleigh"`` (the same stability rule)."""
+    from taichi_flutter.fem.state import StructuralState
+    from taichi_flutter.fem.system import StructuralSystem
+    from taichi_flutter.runs.batch import stability_of
 
-OUT_OF_DATE = ("benchmarks/study_throughput.py predates the study's run layer: it swaps "
-               "time_cases.ExplicitSolver and calls the old time_case(model, rf, config, geometry, fd, xi), "
-               "while the study now runs each batch from a BatchPlan spec through run_explicit. It must be "
-               "rewritten on the study's BatchPlans before it measures anything (issue 17, goals 2-3).")
+    spec = plan.spec
+    system = StructuralSystem(model)
+    st = StructuralState.initial(model)
+    system.dofs.place_slaves(st)
+    alpha = np.array([c.rayleigh_alpha for c in spec.cases])
+    beta = np.array([c.rayleigh_beta for c in spec.cases])
+    return stability_of(system, st, spec.geometry, system.external_force(spec.load_case), alpha, beta,
+                        damping_model="rayleigh").dt_auto
 
 
 def main(argv=None):
-    sys.exit(OUT_OF_DATE)  # the code below is kept as the outline of the rewrite, not run
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", required=True)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per batch (default 10)")
-    ap.add_argument("--cases", type=int, nargs="+", default=[8, 16], choices=[8, 16])
     ap.add_argument("--geometries", nargs="+", default=["stress-stiffening", "large-deformation"])
-    ap.add_argument("--dampings", type=float, nargs="+", default=[0.0, 0.003])
-    ap.add_argument("--repeat", type=int, default=2, help="alternating auto/blocks runs at C = 8")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--warm-cache", action="store_true")
-    ap.add_argument("--summarise", default=None, metavar="JSON", help="recompute the summary of a finished run")
+    ap.add_argument("--repeat", type=int, default=2, help="alternating cooperative/blocks runs of one block")
+    ap.add_argument("--threads", type=int, default=None, help="Taichi threads per batch (default: the cores)")
+    ap.add_argument("--warm-cache", action="store_true", help="the user's kernel cache instead of cold ones")
+    ap.add_argument("--workdir", default=None, help="specs, results and logs (default: a temporary directory)")
+    ap.add_argument("--model", default=str(MODEL), help="model (default paper_1650m)")
+    ap.add_argument("--aero", default=str(RF), help="RF model (default the shipped truss RF)")
+    ap.add_argument("--speeds", default=None, help="undamped batch's speeds, comma list (default the paper's)")
+    ap.add_argument("--damped-speeds", default=None, help="one-block batch's speeds (default the paper's damped)")
+    ap.add_argument("--dampings", type=float, nargs="+", default=None, help="default the paper's 0 and 0.003")
+    ap.add_argument("--modes", type=int, default=None, help="frequency-domain modes (default the study's)")
     args = ap.parse_args(argv)
-    if args.summarise:
-        old = json.loads(Path(args.summarise).read_text())
-        old.pop("partial", None)
-        out = dict(old, **summarise(old["per_configuration"], old["frequency_domain_s"], args))
-        Path(args.json).write_text(json.dumps(out, indent=2, default=float))
-        print(json.dumps({k: v for k, v in out.items() if k != "per_configuration"}, indent=1, default=float))
-        return out
 
-    if not args.warm_cache:
-        os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = tempfile.mkdtemp(prefix="ti_cold_cache_")
     from taichi_flutter import backend
-
-    backend.init("cpu", cpu_max_num_threads=args.threads)
     from taichi_flutter.model.toml_io import load_model
-    from taichi_flutter.study import time_cases
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.frequency_cases import frequency_cases
-    from taichi_flutter.study.runner import load_rf
-    from taichi_flutter.time.explicit import ExplicitSolver
-    from taichi_flutter.fem.damping import rayleigh_damping_ratio
-    from taichi_flutter.time.explicit_stability import SAFETY, damped_limit
+    from taichi_flutter.study.paper import DAMPED_SPEEDS, DAMPINGS, DURATION, SPEEDS
+    from taichi_flutter.study.runner import load_rf, rf_file
+    from taichi_flutter.study.time_cases import plan_batch
 
-    print(f"start: {load()}", flush=True)
-    model = load_model(str(MODEL))
-    rf = load_rf(str(RF), log=lambda s: None)
+    threads = args.threads or backend.machine_cores()
+    workdir = Path(args.workdir or tempfile.mkdtemp(prefix="study_throughput_"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    print(f"start: {load()}; {threads} Taichi threads per batch; work directory {workdir}", flush=True)
+    backend.init("cpu")
+    model = load_model(args.model)
+    rf = load_rf(args.aero, log=lambda s: None)
     B = float(model.metadata.get("bridge", {}).get("deck_width", rf.B)) if isinstance(model.metadata, dict) else rf.B
-    config16 = StudyConfig(str(MODEL), str(RF), SPEEDS_16, dampings=tuple(args.dampings), duration=args.duration,
-                           start="lco")
+    speeds = SPEEDS if args.speeds is None else np.array([float(v) for v in args.speeds.split(",")])
+    one_block = DAMPED_SPEEDS if args.damped_speeds is None else np.array([float(v) for v in args.damped_speeds.split(",")])
+    extra = {} if args.modes is None else {"n_modes": args.modes}
+    # experiments/paper_study.py's configuration (taichi_flutter.study.paper), --duration s per batch
+    study = StudyConfig(args.model, args.aero, speeds, dampings=tuple(args.dampings or DAMPINGS),
+                        duration=args.duration, start="lco", damped_speeds=one_block, **extra)
     t0 = time.perf_counter()
-    fd = frequency_cases(model, rf, config16, B)
+    fd = frequency_cases(model, rf, study, B)
     fd_s = time.perf_counter() - t0
-    print(f"frequency domain ({len(args.dampings)} dampings, {len(SPEEDS_16)} speeds): {fd_s:.0f} s; {load()}",
-          flush=True)
-    configs = {16: config16,
-               8: StudyConfig(str(MODEL), str(RF), SPEEDS_16[1::2], dampings=tuple(args.dampings),
-                              duration=args.duration, start="lco")}
-    rows = []
+    print(f"frequency domain (the study's: {len(study.dampings)} dampings): {fd_s:.0f} s; {load()}", flush=True)
+    rf_path = rf_file(str(RF), rf, workdir)
+    # "one_block": the study's damped speeds (its damped batch, and the same speeds undamped); "study": its
+    # undamped batch
+    batches = {"one_block": replace(study, speeds=one_block), "study": study}
+    rows, plans, caches = [], {}, {}
     for geometry in args.geometries:
-        for xi in args.dampings:
-            for C in args.cases:
-                layouts = ["cooperative", "blocks"] if C == 8 else ["blocks"]
-                for rep in range(args.repeat if C == 8 else 1):
+        for xi in study.dampings:
+            for kind in ("one_block", "study"):
+                if kind == "study" and xi > 0:
+                    continue  # the study's damped batch is the one-block one
+                sub = workdir / kind  # (each plan its own start-motion files)
+                sub.mkdir(exist_ok=True)
+                plan = plan_batch(model, rf_path, batches[kind], geometry, fd, xi, sub)
+                C = len(plan.spec.cases)
+                plans[geometry, xi, kind] = plan
+                layouts = ("cooperative", "blocks") if kind == "one_block" else (None,)
+                for rep in range(args.repeat if kind == "one_block" else 1):
                     for layout in layouts:
-                        factory = SolverFactory(ExplicitSolver, layout=layout, threads=args.threads)
-                        time_cases.ExplicitSolver = factory
-                        try:
-                            run = time_cases.time_case(model, rf, configs[C], geometry, fd, xi)
-                            cpu_s = time.process_time() - factory.cpu0
-                        finally:
-                            time_cases.ExplicitSolver = ExplicitSolver
-                        sim = run.t_mid[-1] - run.t_mid[0] if len(run.t_mid) > 1 else args.duration
-                        n_steps = run.throughput * run.wall_s / C
-                        row = dict(geometry=geometry, damping=xi, cases=C, layout=factory.solver.layout,
-                                   requested_layout=layout, repeat=rep, dt=run.dt, steps=int(round(n_steps)),
-                                   simulated_s=float(n_steps * run.dt), wall_s=run.wall_s,
-                                   case_steps_per_s=run.throughput, cpu_s=cpu_s,
-                                   case_steps_per_cpu_s=n_steps * C / cpu_s,
-                                   wall_s_per_sim_s=run.wall_s / (n_steps * run.dt),
-                                   wall_s_per_sim_s_per_case=run.wall_s / (n_steps * run.dt) / C,
-                                   compile_s=factory.compile_s if rep == 0 else None,
-                                   damping_model=factory.solver.damping_model,
-                                   start_amplitude_deg=np.rad2deg(run.start_amplitude).round(2).tolist(),
-                                   start_kind=run.start_kind, instabilities=len(run.instabilities),
-                                   load_average=os.getloadavg()[0], recorded_span_s=float(sim))
-                        if xi > 0 and factory.solver.damping_model == "lowpass":
-                            sb = factory.solver.stability()  # the same omega_max bound, Rayleigh's limit
-                            row["rayleigh_dt_auto"] = SAFETY * float(np.min(
-                                damped_limit(sb.omega_max, rayleigh_damping_ratio(sb.omega_max,
-                                                                                  *factory.solver.rayleigh))))
+                        key = (geometry, xi, kind, layout)
+                        cold = key not in caches and not args.warm_cache
+                        if key not in caches:
+                            caches[key] = (tempfile.mkdtemp(prefix="ti_cold_cache_") if not args.warm_cache
+                                           else backend.default_cache_dir())
+                        name = f"{geometry}_xi{xi:g}_{kind}_{layout or 'auto'}_{rep}"
+                        row = dict(geometry=geometry, damping=xi, batch=kind, cases=C, requested_layout=layout or "auto",
+                                   repeat=rep, cache="cold" if cold else "warm",
+                                   **run_one(plan, layout, name, workdir, threads, caches[key]))
                         rows.append(row)
                         Path(args.json).write_text(json.dumps(dict(partial=True, per_configuration=rows,
-                                                                   frequency_domain_s=fd_s), indent=2, default=float))
-                        print(f"{geometry:18s} xi={xi:<6g} C={C:2d} {row['layout']:11s}: dt {run.dt * 1e3:.3f} ms, "
-                              f"{run.throughput:8.0f} case-steps/s, {row['wall_s_per_sim_s']:.3f} wall s per sim s "
-                              f"({row['wall_s_per_sim_s_per_case']:.4f} per case), compile "
-                              f"{row['compile_s'] if row['compile_s'] is None else round(row['compile_s'], 1)} s; "
-                              f"{load()}", flush=True)
-    out = summarise(rows, fd_s, args)
-    out.update(per_configuration=rows, frequency_domain_s=fd_s, threads=args.threads, duration=args.duration,
-               model=str(MODEL), aero=str(RF), load_average_end=os.getloadavg(),
-               cache="warm" if args.warm_cache else "cold (fresh temporary directory)")
-    Path(args.json).write_text(json.dumps(out, indent=2, default=float))
+                                                                   frequency_domain_s=fd_s), indent=2))
+                        print(f"{geometry:18s} xi={xi:<6g} C={C:2d} {row['layout']:11s} ({row['cache']}): dt "
+                              f"{row['dt'] * 1e3:.3f} ms, {row['case_steps_per_s']:8.0f} case-steps/s, "
+                              f"{row['wall_s_per_sim_s']:.3f} wall s per sim s "
+                              f"({row['wall_s_per_sim_s_per_case']:.4f} per case), compile {row['compile_s']:.1f} s, "
+                              f"process {row['process_wall_s']:.1f} s; {load()}", flush=True)
+    out = summarise(rows, fd_s, args.geometries, threads, backend.machine_cores(), DURATION)
+    ld = "large-deformation" if "large-deformation" in args.geometries else args.geometries[-1]
+    damped = plans.get((ld, max(study.dampings), "one_block"))
+    if damped is not None and out["damped_s_per_sim_s"]:
+        dt_r = rayleigh_dt(model, damped)
+        out["rayleigh_dt"] = dt_r
+        out["rayleigh_damped_s_per_sim_s_predicted"] = out["damped_s_per_sim_s"] * out["damped_dt"] / dt_r
+    out.update(per_configuration=rows, frequency_domain_s=fd_s, threads=threads, duration=args.duration,
+               model=args.model, aero=args.aero, load_average_end=os.getloadavg(), cpu=cpu_name(),
+               cache="warm (the user's)" if args.warm_cache else "cold: a fresh directory per configuration")
+    Path(args.json).write_text(json.dumps(out, indent=2))
     keys = ("undamped_s_per_sim_s", "damped_s_per_sim_s", "damped_cost_ratio", "single_block_speedup",
             "full_study_minutes_predicted", "rayleigh_damped_s_per_sim_s_predicted")
     print("; ".join(f"{k} {out.get(k)}" for k in keys))
@@ -184,50 +211,76 @@ def main(argv=None):
     return out
 
 
-def summarise(rows, fd_s, args) -> dict:
-    def pick(geometry, xi, C, layout="blocks"):
-        return [r for r in rows if r["geometry"] == geometry and r["damping"] == xi and r["cases"] == C
-                and r["layout"] == layout]
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
 
-    def best(sel, key):
-        return min(r[key] for r in sel) if sel else None
 
-    out = {}
-    ld = "large-deformation" if "large-deformation" in args.geometries else args.geometries[-1]
-    damped = max(args.dampings)
-    u, d = best(pick(ld, 0.0, 8), "wall_s_per_sim_s"), best(pick(ld, damped, 8), "wall_s_per_sim_s")
-    out["undamped_s_per_sim_s"] = u
-    out["damped_s_per_sim_s"] = d
-    out["damped_cost_ratio"] = d / u if (u and d) else None
-    uc, dc = pick(ld, 0.0, 8), pick(ld, damped, 8)
-    if uc and dc and all("cpu_s" in r for r in uc + dc):  # CPU seconds per simulated second
-        cpu_per_sim = lambda sel: min(r["cpu_s"] / r["simulated_s"] for r in sel)  # noqa: E731
-        out["damped_cost_ratio_cpu"] = cpu_per_sim(dc) / cpu_per_sim(uc)
+def summarise(rows, fd_s, geometries, threads, cores, study_duration) -> dict:
+    """The JSON keys of the module docstring from the per-configuration rows."""
+    def pick(geometry, xi, kind, layout=None, requested=None):
+        return [r for r in rows if r["geometry"] == geometry and r["damping"] == xi and r["batch"] == kind
+                and (layout is None or r["layout"] == layout) and (requested is None or r["requested_layout"] == requested)]
+
+    def median(sel, key):
+        return float(np.median([r[key] for r in sel])) if sel else None
+
+    auto8 = "cooperative" if threads > 1 else "blocks"  # ExplicitSolver's auto for one block
+    ld = "large-deformation" if "large-deformation" in geometries else geometries[-1]
+    dampings = sorted({r["damping"] for r in rows})
+    damped = max(dampings)
+    out = {"auto_layout_c8": auto8}
+    u, d = pick(ld, 0.0, "one_block", auto8), pick(ld, damped, "one_block", auto8)
+    out["undamped_s_per_sim_s"] = median(u, "wall_s_per_sim_s")
+    out["damped_s_per_sim_s"] = median(d, "wall_s_per_sim_s")
+    out["damped_dt"] = d[0]["dt"] if d else None
+    out["damped_cost_ratio"] = (out["damped_s_per_sim_s"] / out["undamped_s_per_sim_s"]
+                                if u and d else None)
     speedups = {}
-    for geometry in args.geometries:
-        for xi in args.dampings:
-            a, b = pick(geometry, xi, 8, "cooperative"), pick(geometry, xi, 8, "blocks")
-            pairs = [ra["case_steps_per_s"] / rb["case_steps_per_s"] for ra, rb in zip(a, b)]
+    for geometry in geometries:
+        for xi in dampings:
+            a = pick(geometry, xi, "one_block", requested="cooperative")
+            b = pick(geometry, xi, "one_block", requested="blocks")
+            pairs = [rb["run_wall_s"] / ra["run_wall_s"] for ra, rb in zip(a, b)]
             if pairs:
                 speedups[f"{geometry} xi={xi:g}"] = dict(pairs=pairs, median=float(np.median(pairs)))
     out["single_block_speedups"] = speedups
-    key = f"{ld} xi={0.0:g}"
-    out["single_block_speedup"] = speedups.get(key, {}).get("median")
-    # rayleigh: the same per-step cost at the Rayleigh step
-    dr = pick(ld, damped, 8)
-    if dr and "rayleigh_dt_auto" in dr[0]:
-        out["rayleigh_damped_s_per_sim_s_predicted"] = best(dr, "wall_s_per_sim_s") * dr[0]["dt"] / dr[0]["rayleigh_dt_auto"]
-    # the paper study: per geometry, 11 undamped cases (2 blocks: timed as C = 16) + 8 damped, 300 s each
-    total = fd_s
-    ok = True
-    for geometry in args.geometries:
-        und, dam = pick(geometry, 0.0, 16), pick(geometry, damped, 8)
-        if not (und and dam):
+    out["single_block_speedup"] = speedups.get(f"{ld} xi=0", {}).get("median")
+    out["compile_s"] = {f"{r['geometry']} xi={r['damping']:g} C={r['cases']} {r['layout']}": r["compile_s"]
+                        for r in rows if r["cache"] == "cold"}
+    # the paper study: per geometry its undamped batch (2 blocks) and its damped one (1 block), one thread each
+    jobs, ok = [], True
+    warm = [r for r in rows if r["cache"] == "warm"] or rows
+    overhead = float(np.median([r["process_wall_s"] - r["run_wall_s"] - (r["compile_s"] if r["cache"] == "cold" else 0)
+                                for r in warm]))
+    for geometry in geometries:
+        sel = pick(geometry, 0.0, "study")
+        # the study batch's blocks at once on its threads: a block's cost beside the others
+        many = median(sel, "wall_s_per_sim_s")
+        one_u = median(pick(geometry, 0.0, "one_block", "blocks"), "wall_s_per_sim_s")
+        one_d = median(pick(geometry, damped, "one_block", "blocks"), "wall_s_per_sim_s")
+        if None in (many, one_u, one_d):
             ok = False
             continue
-        total += PAPER_DURATION * (best(und, "wall_s_per_sim_s") + best(dam, "wall_s_per_sim_s"))
-        total += und[0]["compile_s"] + dam[0]["compile_s"]
-    out["full_study_minutes_predicted"] = total / 60.0 if ok else None
+        n_blocks = -(-sel[0]["cases"] // 8)
+        # a block beside other running blocks / alone (its blocks in ceil(n_blocks / threads) rounds)
+        beside = many / (one_u * -(-n_blocks // threads)) if n_blocks > 1 and threads > 1 else 1.0
+        jobs += [n_blocks * study_duration * one_u * beside + overhead, study_duration * one_d * beside + overhead]
+    out["batch_overhead_s"] = overhead
+    out["full_study_batches_s_predicted"] = jobs
+    if ok and jobs:
+        ends = [0.0] * max(1, min(cores, len(jobs)))
+        for j in sorted(jobs, reverse=True):
+            k = int(np.argmin(ends))
+            ends[k] += j
+        out["full_study_minutes_predicted"] = (fd_s + max(ends)) / 60.0
+    else:
+        out["full_study_minutes_predicted"] = None
     return out
 
 
