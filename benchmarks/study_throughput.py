@@ -12,10 +12,11 @@ Batches (the study's own, ``experiments/paper_study.py``'s configuration with ``
 seconds instead of 300):
 
 * ``one_block``, C = 8: the paper's damped speeds 30:44:2 m/s, undamped and at 0.3 % (the study's damped
-  batch), in the layouts ``cooperative`` (every thread on the one block) and ``blocks`` (one thread),
-  alternately ``--repeat`` times, so that ``single_block_speedup`` is a ratio measured under the same load;
+  batch), three ways, alternately ``--repeat`` times (ratios measured under the same load): the solver's
+  default on ``--threads`` threads (two blocks of 4 lanes on 2 threads, a thread each), the default on one
+  thread (one block of 8 lanes: today's single-block run) and ``cooperative`` on ``--threads`` threads;
 * ``study``, C = 11: the study's undamped batch, 24:44:2 m/s (two blocks of 8 lanes: the cost of C = 16,
-  since idle lanes compute as the others; ``auto`` layout: ``blocks``, a thread per block).
+  since idle lanes compute as the others), the default on ``--threads`` threads (a thread per block).
 
 ``--model``, ``--aero``, ``--speeds``, ``--damped-speeds``, ``--dampings``, ``--modes`` run the same on
 another model (the test suite's smoke run: models/small_suspension, a fraction of a second).
@@ -25,17 +26,18 @@ of each results file is the time loop alone and ``compile_s`` the solver build a
 of each configuration gets a fresh, empty Taichi offline cache (cold ``compile_s``; ``--warm-cache``: the
 user's cache instead), the repeats reuse it (warm).
 
-JSON keys (large deformation, ``one_block``, the layout ``auto`` picks with ``--threads``, median of the repeats):
-``undamped_s_per_sim_s``, ``damped_s_per_sim_s``, ``damped_cost_ratio``; ``single_block_speedup`` (one block,
-blocks / cooperative wall time, median of the alternating pairs; per geometry and damping in
-``single_block_speedups``); ``rayleigh_damped_s_per_sim_s_predicted`` (the damped batch with
-``damping_model = "rayleigh"``: its stability limit's step at the cost per step measured here);
-``full_study_minutes_predicted`` (below); ``compile_s`` (cold, per configuration); ``per_configuration``.
+JSON keys (large deformation, ``one_block``, the default on ``--threads``, median of the repeats):
+``undamped_s_per_sim_s``, ``damped_s_per_sim_s``, ``damped_cost_ratio``; ``single_block_speedup`` (one
+thread / all threads wall time of the one-block batch, median of the alternating pairs; per geometry and
+damping in ``single_block_speedups``, and the same for ``cooperative`` in ``cooperative_speedups``);
+``rayleigh_damped_s_per_sim_s_predicted`` (the damped batch with ``damping_model = "rayleigh"``: its
+stability limit's step at the cost per step measured here); ``full_study_minutes_predicted`` (below);
+``compile_s`` (cold, per configuration); ``per_configuration``.
 
 The prediction of ``experiments/paper_study.py``: the frequency domain (timed here: the same configuration)
 plus the four batches of 300 s on ``machine_cores()`` workers of one Taichi thread each, longest first (the
-study's Dask executor), each batch its blocks one after another at the cost of a block beside another
-running block (the ``study`` run: two blocks at once) plus the batch's process overhead (subprocess, modal
+study's Dask executor), each batch its 8-lane blocks one after another at the cost of a block beside another
+running block (the one-thread rate times the slowdown the ``study`` run shows with its blocks at once) plus the batch's process overhead (subprocess, modal
 analysis, kernel-cache load, results write: the warm runs' wall time outside the time loop). The study's
 post-processing (analysis, figures) is not in it.
 """
@@ -88,7 +90,8 @@ def run_one(plan, layout, name: str, workdir: Path, threads: int, cache: str) ->
         raise RuntimeError(f"{name}: {outcome.error or outcome.returncode} (log {out.with_suffix('.log')})")
     a = read_results(out).attrs
     sim = float(a["n_steps"]) * float(a["dt"])
-    return dict(layout=str(a["layout"]), threads=int(a["threads"]), dt=float(a["dt"]), steps=int(a["n_steps"]),
+    return dict(layout=str(a["layout"]), threads=int(a["threads"]), lanes=int(a["lanes"]), dt=float(a["dt"]),
+                steps=int(a["n_steps"]),
                 simulated_s=sim, run_wall_s=float(a["run_wall_s"]), compile_s=float(a["compile_s"]),
                 process_wall_s=float(outcome.wall_s), case_steps_per_s=float(a["case_steps_per_s"]),
                 wall_s_per_sim_s=float(a["run_wall_s"]) / sim,
@@ -120,7 +123,7 @@ def main(argv=None):
     ap.add_argument("--json", required=True)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per batch (default 10)")
     ap.add_argument("--geometries", nargs="+", default=["stress-stiffening", "large-deformation"])
-    ap.add_argument("--repeat", type=int, default=2, help="alternating cooperative/blocks runs of one block")
+    ap.add_argument("--repeat", type=int, default=2, help="alternating runs of the one-block batch's variants")
     ap.add_argument("--threads", type=int, default=None, help="Taichi threads per batch (default: the cores)")
     ap.add_argument("--warm-cache", action="store_true", help="the user's kernel cache instead of cold ones")
     ap.add_argument("--workdir", default=None, help="specs, results and logs (default: a temporary directory)")
@@ -173,22 +176,26 @@ def main(argv=None):
                 plan = plan_batch(model, rf_path, batches[kind], geometry, fd, xi, sub)
                 C = len(plan.spec.cases)
                 plans[geometry, xi, kind] = plan
-                layouts = ("cooperative", "blocks") if kind == "one_block" else (None,)
+                # (layout, threads): the default on every core (a block per thread: the lanes narrowed),
+                # the default on one thread (one 8-lane block), cooperative on every core
+                variants = ([(None, threads), (None, 1), ("cooperative", threads)] if kind == "one_block"
+                            else [(None, threads)])
                 for rep in range(args.repeat if kind == "one_block" else 1):
-                    for layout in layouts:
-                        key = (geometry, xi, kind, layout)
+                    for layout, n_threads in variants:
+                        key = (geometry, xi, kind, layout, n_threads)
                         cold = key not in caches and not args.warm_cache
                         if key not in caches:
                             caches[key] = (tempfile.mkdtemp(prefix="ti_cold_cache_") if not args.warm_cache
                                            else backend.default_cache_dir())
-                        name = f"{geometry}_xi{xi:g}_{kind}_{layout or 'auto'}_{rep}"
+                        name = f"{geometry}_xi{xi:g}_{kind}_{layout or 'auto'}_{n_threads}t_{rep}"
                         row = dict(geometry=geometry, damping=xi, batch=kind, cases=C, requested_layout=layout or "auto",
                                    repeat=rep, cache="cold" if cold else "warm",
-                                   **run_one(plan, layout, name, workdir, threads, caches[key]))
+                                   **run_one(plan, layout, name, workdir, n_threads, caches[key]))
                         rows.append(row)
                         Path(args.json).write_text(json.dumps(dict(partial=True, per_configuration=rows,
                                                                    frequency_domain_s=fd_s), indent=2))
-                        print(f"{geometry:18s} xi={xi:<6g} C={C:2d} {row['layout']:11s} ({row['cache']}): dt "
+                        print(f"{geometry:18s} xi={xi:<6g} C={C:2d} {row['layout']:11s} {row['threads']}t "
+                              f"{row['lanes']} lanes ({row['cache']}): dt "
                               f"{row['dt'] * 1e3:.3f} ms, {row['case_steps_per_s']:8.0f} case-steps/s, "
                               f"{row['wall_s_per_sim_s']:.3f} wall s per sim s "
                               f"({row['wall_s_per_sim_s_per_case']:.4f} per case), compile {row['compile_s']:.1f} s, "
@@ -223,34 +230,38 @@ def cpu_name() -> str:
 
 def summarise(rows, fd_s, geometries, threads, cores, study_duration) -> dict:
     """The JSON keys of the module docstring from the per-configuration rows."""
-    def pick(geometry, xi, kind, layout=None, requested=None):
+    def pick(geometry, xi, kind, requested=None, n_threads=None):
         return [r for r in rows if r["geometry"] == geometry and r["damping"] == xi and r["batch"] == kind
-                and (layout is None or r["layout"] == layout) and (requested is None or r["requested_layout"] == requested)]
+                and (requested is None or r["requested_layout"] == requested)
+                and (n_threads is None or r["threads"] == n_threads)]
 
     def median(sel, key):
         return float(np.median([r[key] for r in sel])) if sel else None
 
-    auto8 = "cooperative" if threads > 1 else "blocks"  # ExplicitSolver's auto for one block
     ld = "large-deformation" if "large-deformation" in geometries else geometries[-1]
     dampings = sorted({r["damping"] for r in rows})
     damped = max(dampings)
-    out = {"auto_layout_c8": auto8}
-    u, d = pick(ld, 0.0, "one_block", auto8), pick(ld, damped, "one_block", auto8)
+    out = {}
+    u, d = pick(ld, 0.0, "one_block", "auto", threads), pick(ld, damped, "one_block", "auto", threads)
     out["undamped_s_per_sim_s"] = median(u, "wall_s_per_sim_s")
     out["damped_s_per_sim_s"] = median(d, "wall_s_per_sim_s")
     out["damped_dt"] = d[0]["dt"] if d else None
     out["damped_cost_ratio"] = (out["damped_s_per_sim_s"] / out["undamped_s_per_sim_s"]
                                 if u and d else None)
-    speedups = {}
+    speedups, coop = {}, {}
     for geometry in geometries:
         for xi in dampings:
-            a = pick(geometry, xi, "one_block", requested="cooperative")
-            b = pick(geometry, xi, "one_block", requested="blocks")
+            a, b = pick(geometry, xi, "one_block", "auto", threads), pick(geometry, xi, "one_block", "auto", 1)
+            c = pick(geometry, xi, "one_block", "cooperative", threads)
             pairs = [rb["run_wall_s"] / ra["run_wall_s"] for ra, rb in zip(a, b)]
-            if pairs:
+            if pairs and threads > 1:
                 speedups[f"{geometry} xi={xi:g}"] = dict(pairs=pairs, median=float(np.median(pairs)))
+            pairs = [rb["run_wall_s"] / rc["run_wall_s"] for rc, rb in zip(c, b)]
+            if pairs and threads > 1:
+                coop[f"{geometry} xi={xi:g}"] = dict(pairs=pairs, median=float(np.median(pairs)))
     out["single_block_speedups"] = speedups
     out["single_block_speedup"] = speedups.get(f"{ld} xi=0", {}).get("median")
+    out["cooperative_speedups"] = coop
     out["compile_s"] = {f"{r['geometry']} xi={r['damping']:g} C={r['cases']} {r['layout']}": r["compile_s"]
                         for r in rows if r["cache"] == "cold"}
     # the paper study: per geometry its undamped batch (2 blocks) and its damped one (1 block), one thread each
@@ -262,8 +273,8 @@ def summarise(rows, fd_s, geometries, threads, cores, study_duration) -> dict:
         sel = pick(geometry, 0.0, "study")
         # the study batch's blocks at once on its threads: a block's cost beside the others
         many = median(sel, "wall_s_per_sim_s")
-        one_u = median(pick(geometry, 0.0, "one_block", "blocks"), "wall_s_per_sim_s")
-        one_d = median(pick(geometry, damped, "one_block", "blocks"), "wall_s_per_sim_s")
+        one_u = median(pick(geometry, 0.0, "one_block", "auto", 1), "wall_s_per_sim_s")
+        one_d = median(pick(geometry, damped, "one_block", "auto", 1), "wall_s_per_sim_s")
         if None in (many, one_u, one_d):
             ok = False
             continue

@@ -9,9 +9,11 @@ import pytest
 @pytest.fixture(scope="session", autouse=True)
 def taichi_session():
     """Initialise Taichi once per test session (float64, CPU), each pytest-xdist worker with its share of the
-    cores (as the Dask executor gives each batch): solvers of the default layout pick the one a machine of
-    that many cores would, and no worker spins threads on cores another worker is using (the
-    ``cooperative`` layout is several times slower oversubscribed; docs/explicit-solver.md)."""
+    cores (as the Dask executor gives each batch), so that no worker runs threads on cores another worker is
+    using. On 2 cores that is one thread, as the executor's batches have: the solvers' default lanes (narrowed
+    where a batch has fewer blocks than threads, docs/explicit-solver.md) are then the same in this process
+    and in the executor's subprocesses, which the bitwise in-process = concurrent tests rely on (``-n 0``
+    on several cores gives this process more threads)."""
     from taichi_flutter import backend
 
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))

@@ -303,6 +303,24 @@ def energy_balance_of(t, account, t1: float | None = None, t2: float | None = No
 # ------------------------------------------------------------------------------------------------------
 # solver
 # ------------------------------------------------------------------------------------------------------
+LANES = 8
+"""Cases per SIMD block by default (one AVX-512 register of float64)."""
+MIN_LANES = 2
+
+
+def default_lanes(n_cases: int, threads: int, arch: str = "cpu") -> int:
+    """The solver's default SIMD width: 1 for a single case; on a CPU :data:`LANES`, halved (down to
+    :data:`MIN_LANES`) while the batch has fewer blocks than ``threads``, so that each thread runs a block
+    of its own with no synchronisation (8 cases on 2 threads: two blocks of 4, 1.6-1.7x one 8-lane block;
+    the per-lane arithmetic is the same, docs/explicit-solver.md, Performance layout)."""
+    if n_cases == 1:
+        return 1
+    lanes = LANES
+    while arch == "cpu" and lanes > MIN_LANES and -(-n_cases // lanes) < threads:
+        lanes //= 2
+    return lanes
+
+
 class ExplicitSolver:
     """Explicit central differences for ``n_cases`` cases of one model (see the module docstring).
 
@@ -334,11 +352,12 @@ class ExplicitSolver:
         True/False: always / never
     bound : displacement (m) beyond which a case is declared unstable (default: 10 x the model's extent);
         also a non-finite value or an angular velocity above ``omega_bound`` (rad/s) stops a case
-    lanes : SIMD width (cases per block); default 8, or 1 for a single case (no idle lanes)
+    lanes : SIMD width (cases per block); default :func:`default_lanes`: 8, narrowed to 4 or 2 where the
+        batch has fewer 8-lane blocks than ``threads`` (a block per thread), 1 for a single case
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
     layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
-        (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA; on a CPU
-        ``cooperative`` (every thread on the block) for one case block, else ``blocks``
+        (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on
+        a CPU; ``cooperative`` (every thread on every block, synchronised per step) on request
     threads : CPU threads (default :func:`taichi_flutter.backend.cpu_threads`: Taichi's thread cap, at
         most the cores this process may use)
     arch : Taichi backend, ``"cpu"`` or ``"cuda"`` (through :func:`taichi_flutter.backend.init`)
@@ -366,10 +385,12 @@ class ExplicitSolver:
             raise ValueError("n_cases must be >= 1")
         if assembly not in ("gather", "scatter"):
             raise ValueError(f"assembly must be 'gather' or 'scatter', got {assembly!r}")
-        self.lanes = int(lanes) if lanes is not None else (1 if self.n_cases == 1 else 8)
-        self.n_blocks = -(-self.n_cases // self.lanes)
         self.threads = int(threads) if threads is not None else backend.cpu_threads()
         self.layout = self._layout(layout, arch, assembly)
+        # (narrowed for a thread per block: only where each block has a thread of its own)
+        self.lanes = int(lanes) if lanes is not None else default_lanes(
+            self.n_cases, self.threads if self.layout == "blocks" else 1, arch)
+        self.n_blocks = -(-self.n_cases // self.lanes)
         self.load_case = load_case
         self.verbose = verbose
         self.rayleigh = self._damping(rayleigh, damping)
@@ -447,10 +468,9 @@ class ExplicitSolver:
 
             if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda:  # the backend actually running
                 return "parallel"
-            # one case block (<= 8 cases): every thread on it (1.6-1.7x of "blocks" on a quiet 2-core
-            # machine), on any number of threads, so that a batch gets the same arithmetic wherever it runs
-            # (docs/explicit-solver.md, Performance layout)
-            return "cooperative" if self.n_blocks == 1 else "blocks"
+            # a thread per block (the lanes narrowed so that every thread has one: default_lanes); not
+            # "cooperative", which spins on a core that is taken (docs/explicit-solver.md)
+            return "blocks"
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be 'auto' or one of {LAYOUTS}, got {layout!r}")
         return layout

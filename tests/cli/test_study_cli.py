@@ -103,8 +103,8 @@ def sequential_and_concurrent(tmp_path_factory):
 
 def test_concurrent_study_equals_sequential(sequential_and_concurrent):
     """The concurrent study's records equal the sequential study's bit for bit (the same specs, the same code,
-    the same lanes: the explicit solver's lanes do not interact and its kernels do no cross-thread reduction,
-    so Taichi's thread count and the process a batch runs in change nothing), hence the same analysis. The
+    the same lanes where both run one thread: the explicit solver's lanes do not interact and its kernels do
+    no cross-thread reduction, so the process a batch runs in changes nothing), hence the same analysis. The
     reference is the in-process run, which shares no process, executor or thread count with the other.
     A 10 s record is shorter than one spectrogram window (12 cycles of the flutter frequency): the study
     warns, naming the record's and the window's length, and skips that figure instead of failing (exit 2)."""
@@ -122,6 +122,12 @@ def test_concurrent_study_equals_sequential(sequential_and_concurrent):
         # the same spec but for the LCO starts' file, which lives in each OUTDIR (same motions: same SHA-256)
         assert replace(sa, start_motions=None) == replace(sb, start_motions=None)
         assert set(a.recorders) == set(b.recorders) == {"mid_span", "deck", "deck_forces"}
+        # one thread each under pytest-xdist (the session's share of 2 cores, the executor's): the same 8-lane
+        # blocks. An in-process study with more threads narrows the lanes: round-off equal only
+        # (docs/explicit-solver.md), which this bitwise test does not cover
+        if a.attrs["lanes"] != b.attrs["lanes"]:
+            pytest.skip(f"the in-process batches ran {a.attrs['lanes']} lanes, "
+                        f"the concurrent ones {b.attrs['lanes']}")
         for k in a.recorders:
             np.testing.assert_array_equal(a.recorders[k].t, b.recorders[k].t)
             np.testing.assert_array_equal(a.recorders[k].data, b.recorders[k].data)

@@ -23,15 +23,17 @@ def test_study_throughput_smoke(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     res = json.loads(out.read_text())
     rows = res["per_configuration"]
-    assert {(row["batch"], row["requested_layout"]) for row in rows} == {
-        ("one_block", "cooperative"), ("one_block", "blocks"), ("study", "auto")}
+    assert {(row["batch"], row["requested_layout"], row["threads"]) for row in rows} == {
+        ("one_block", "auto", 2), ("one_block", "auto", 1), ("one_block", "cooperative", 2), ("study", "auto", 2)}
     for row in rows:
-        assert row["layout"] == (row["requested_layout"] if row["requested_layout"] != "auto" else "cooperative")
-        assert row["threads"] == 2 and row["run_wall_s"] > 0 and row["compile_s"] >= 0
+        lanes = {("auto", 2, 2): 2, ("auto", 1, 2): 8, ("auto", 2, 3): 2, ("cooperative", 2, 2): 8}
+        assert row["lanes"] == lanes[row["requested_layout"], row["threads"], row["cases"]], row
+        assert row["layout"] == ("cooperative" if row["requested_layout"] == "cooperative" else "blocks")
+        assert row["run_wall_s"] > 0 and row["compile_s"] >= 0
         assert row["simulated_s"] == pytest.approx(0.5, rel=0.05)
         assert row["wall_s_per_sim_s"] == pytest.approx(row["run_wall_s"] / row["simulated_s"])
     assert {row["cases"] for row in rows} == {2, 3}
     assert res["undamped_s_per_sim_s"] > 0  # (of the last geometry given: stress stiffening here)
-    assert res["single_block_speedup"] == res["single_block_speedups"]["stress-stiffening xi=0"]["median"]
-    assert res["single_block_speedups"]["stress-stiffening xi=0"]["median"] > 0
+    assert res["single_block_speedup"] == res["single_block_speedups"]["stress-stiffening xi=0"]["median"] > 0
+    assert res["cooperative_speedups"]["stress-stiffening xi=0"]["median"] > 0
     assert res["full_study_minutes_predicted"] > res["frequency_domain_s"] / 60.0

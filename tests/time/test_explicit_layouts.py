@@ -72,21 +72,45 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
     np.testing.assert_allclose(ref[5], out["blocks", 1][5], rtol=0, atol=1e-10 * np.abs(ref[5]).max())
 
 
-def test_auto_layout(cable_model):
-    """``auto`` on the CPU: ``cooperative`` for one case block (<= 8 cases) on any number of threads (the same
-    arithmetic wherever the batch runs), else ``blocks``; the default threads are Taichi's thread cap
-    (:func:`taichi_flutter.backend.cpu_threads`)."""
+def test_auto_layout_and_lanes(cable_model):
+    """``auto`` on the CPU: ``blocks``, with the lanes narrowed (8 -> 4 -> 2) while the batch has fewer
+    blocks than threads, so that each thread runs a block of its own; a single case 1 lane; the default
+    threads are Taichi's thread cap (:func:`taichi_flutter.backend.cpu_threads`)."""
     from taichi_flutter import backend
+    from taichi_flutter.time.explicit import default_lanes
 
+    assert [default_lanes(8, t) for t in (1, 2, 4, 8)] == [8, 4, 2, 2]
+    assert [default_lanes(16, t) for t in (1, 2, 4)] == [8, 8, 4]
+    assert default_lanes(3, 2) == 2 and default_lanes(1, 2) == 1 and default_lanes(8, 2, "cuda") == 8
     system = StructuralSystem(cable_model)
-    for threads in (1, 2, 4):
-        assert ExplicitSolver(system, 8, "linear", threads=threads).layout == "cooperative"
-        assert ExplicitSolver(system, 16, "linear", threads=threads).layout == "blocks"
-    assert ExplicitSolver(system, 1, "linear", threads=2).layout == "cooperative"
-    assert ExplicitSolver(system, 8, "linear", threads=2, layout="blocks").layout == "blocks"
-    assert ExplicitSolver(system, 8, "linear").threads == backend.cpu_threads()
+    two = ExplicitSolver(system, 8, "linear", threads=2)
+    assert (two.layout, two.lanes, two.n_blocks) == ("blocks", 4, 2)
+    assert ExplicitSolver(system, 8, "linear", threads=1).lanes == 8
+    assert ExplicitSolver(system, 8, "linear", threads=2, lanes=8).lanes == 8
+    coop = ExplicitSolver(system, 8, "linear", threads=2, layout="cooperative")
+    assert (coop.layout, coop.lanes) == ("cooperative", 8)  # (one block that every thread shares)
+    default = ExplicitSolver(system, 8, "linear")
+    assert default.threads == backend.cpu_threads() and default.lanes == default_lanes(8, backend.cpu_threads())
     with pytest.raises(ValueError, match="layout must be"):
         ExplicitSolver(system, 8, "linear", layout="threads")
+
+
+def test_narrowed_lanes_give_the_8_lane_result(cable_model):
+    """8 cases as two blocks of 4 lanes (the default on 2 threads) and as one block of 8: the same per-lane
+    operations, so the same result to round-off. Not bitwise by construction: a block takes the general
+    branch of the frame-rotation formulas when any of its lanes needs it (docs/explicit-solver.md), so
+    another grouping of the cases may take the series branch, equal to round-off (measured bitwise on
+    paper_1650m at small amplitude, AMD EPYC). Held to 1e-10 of the response, as ``blocks`` against
+    ``cooperative`` above."""
+    system = StructuralSystem(cable_model)
+    modes_amp = np.linspace(0.01, 0.08, 8)
+    out = []
+    for lanes in (8, 4):
+        s = ExplicitSolver(system, 8, "large-deformation", load_case="dead", lanes=lanes, threads=2)
+        r = s.run(500, s.resolve_dt("auto"), state=s.initial_state(mode=0, amplitude=modes_amp))
+        out.append((r.state.u - s.initial.u, r.state.v))
+    for a, b in zip(*out):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-10 * np.abs(a).max())
 
 
 _TWO_THREADS = """
