@@ -14,9 +14,13 @@ seconds instead of 300):
 * ``one_block``, C = 8: the paper's damped speeds 30:44:2 m/s, undamped and at 0.3 % (the study's damped
   batch), three ways, alternately ``--repeat`` times (ratios measured under the same load): the solver's
   default on ``--threads`` threads (two blocks of 4 lanes on 2 threads, a thread each), the default on one
-  thread (one block of 8 lanes: today's single-block run) and ``cooperative`` on ``--threads`` threads;
-* ``study``, C = 11: the study's undamped batch, 24:44:2 m/s (two blocks of 8 lanes: the cost of C = 16,
+  thread (the same two blocks one after another, as the study's workers run it) and ``cooperative`` on
+  ``--threads`` threads;
+* ``study``, C = 11: the study's undamped batch, 24:44:2 m/s (three blocks of 4 lanes: the cost of C = 12,
   since idle lanes compute as the others), the default on ``--threads`` threads (a thread per block).
+
+(Until 2026-12-25 the default was one 8-lane block per 8 cases; docs/explicit-solver.md, "Why 4 lanes",
+has that width against these.)
 
 ``--model``, ``--aero``, ``--speeds``, ``--damped-speeds``, ``--dampings``, ``--modes`` run the same on
 another model (the test suite's smoke run: models/small_suspension, a fraction of a second).
@@ -36,10 +40,11 @@ stability limit's step at the cost per step measured here); ``full_study_minutes
 
 The prediction of ``experiments/paper_study.py``: the frequency domain (timed here: the same configuration)
 plus the four batches of 300 s on ``machine_cores()`` workers of one Taichi thread each, longest first (the
-study's Dask executor), each batch its 8-lane blocks one after another at the cost of a block beside another
-running block (the one-thread rate times the slowdown the ``study`` run shows with its blocks at once) plus the batch's process overhead (subprocess, modal
-analysis, kernel-cache load, results write: the warm runs' wall time outside the time loop). The study's
-post-processing (analysis, figures) is not in it.
+study's Dask executor), each batch its lane slots (blocks x lanes of the one-thread default) at the
+one-thread cost per lane slot of the ``one_block`` batch, times the slowdown of a block beside another
+running block (the ``study`` run with its blocks at once against the same rate alone), plus the batch's
+process overhead (subprocess, modal analysis, kernel-cache load, results write: the warm runs' wall time
+outside the time loop). The study's post-processing (analysis, figures) is not in it.
 """
 
 from __future__ import annotations
@@ -177,7 +182,7 @@ def main(argv=None):
                 C = len(plan.spec.cases)
                 plans[geometry, xi, kind] = plan
                 # (layout, threads): the default on every core (a block per thread: the lanes narrowed),
-                # the default on one thread (one 8-lane block), cooperative on every core
+                # the default on one thread (the study's workers), cooperative on every core
                 variants = ([(None, threads), (None, 1), ("cooperative", threads)] if kind == "one_block"
                             else [(None, threads)])
                 for rep in range(args.repeat if kind == "one_block" else 1):
@@ -269,19 +274,29 @@ def summarise(rows, fd_s, geometries, threads, cores, study_duration) -> dict:
     warm = [r for r in rows if r["cache"] == "warm"] or rows
     overhead = float(np.median([r["process_wall_s"] - r["run_wall_s"] - (r["compile_s"] if r["cache"] == "cold" else 0)
                                 for r in warm]))
+    from taichi_flutter.time.explicit import default_lanes
+
+    def slots(cases, lanes):
+        return -(-cases // lanes) * lanes
+
     for geometry in geometries:
         sel = pick(geometry, 0.0, "study")
         # the study batch's blocks at once on its threads: a block's cost beside the others
         many = median(sel, "wall_s_per_sim_s")
-        one_u = median(pick(geometry, 0.0, "one_block", "auto", 1), "wall_s_per_sim_s")
-        one_d = median(pick(geometry, damped, "one_block", "auto", 1), "wall_s_per_sim_s")
+        u1, d1 = pick(geometry, 0.0, "one_block", "auto", 1), pick(geometry, damped, "one_block", "auto", 1)
+        one_u, one_d = median(u1, "wall_s_per_sim_s"), median(d1, "wall_s_per_sim_s")
         if None in (many, one_u, one_d):
             ok = False
             continue
-        n_blocks = -(-sel[0]["cases"] // 8)
+        # one thread's cost per lane slot and simulated second (idle lanes compute as the others)
+        slot_u, slot_d = one_u / slots(u1[0]["cases"], u1[0]["lanes"]), one_d / slots(d1[0]["cases"], d1[0]["lanes"])
+        C, lanes = sel[0]["cases"], sel[0]["lanes"]
+        n_blocks = -(-C // lanes)
         # a block beside other running blocks / alone (its blocks in ceil(n_blocks / threads) rounds)
-        beside = many / (one_u * -(-n_blocks // threads)) if n_blocks > 1 and threads > 1 else 1.0
-        jobs += [n_blocks * study_duration * one_u * beside + overhead, study_duration * one_d * beside + overhead]
+        beside = (many / (slot_u * lanes * -(-n_blocks // threads)) if n_blocks > 1 and threads > 1 else 1.0)
+        study_slots = slots(C, default_lanes(C, 1))  # the study's worker: one thread
+        jobs += [study_slots * slot_u * study_duration * beside + overhead,
+                 slots(d1[0]["cases"], d1[0]["lanes"]) * slot_d * study_duration * beside + overhead]
     out["batch_overhead_s"] = overhead
     out["full_study_batches_s_predicted"] = jobs
     if ok and jobs:

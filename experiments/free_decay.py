@@ -6,7 +6,7 @@ frequency against amplitude, stress stiffening vs large deformation, Rayleigh 0.
 What it does
 ------------
 For each geometry, one ``taichi-flutter run`` (the CLI, so the results files are the ones a user gets):
-8 cases advanced together (one SIMD block of 8 lanes costs the same as one case), four initial
+8 cases advanced together (cases are SIMD lanes: a block costs about what one case does), four initial
 displacements along V-S-1 (``--v-amplitudes``, m at the mid-span) and four along T-S-1
 (``--t-amplitudes``, deg at the mid-span), released from rest at the dead-load equilibrium, no wind,
 Rayleigh damping 0.3 % at both modes (Eqs. 14-15). The mid-span deck node is recorded (uz, rx) every
@@ -30,7 +30,8 @@ system: f_int = f0 + K_t dq), and in large deformation the change of damping and
 Cost: dt = 0.188 ms (0.8 x the critical step, which the Rayleigh beta term lowers 5x at the highest
 frequency), 318 930 steps per geometry for 60 s: measured 212 s (stress stiffening) and 192 s (large
 deformation) for the 8 cases, 12-13k case-steps/s, 7 min in all with the modal analyses and compiles, on
-the 2-core machine shared with other jobs (one block of 8 lanes runs on one thread).
+the 2-core machine shared with other jobs (then one block of 8 lanes, on one thread; today two blocks
+of 4 lanes, a thread each).
 
 Measured (60 s, Rayleigh 0.3 %): stress stiffening 0.3000 % and the modal frequency (0.12109 / 0.19022 Hz)
 at every amplitude; large deformation 0.2996-0.2992 % for V-S-1 (0.47-1.84 m) and 0.3000-0.2993 % for T-S-1

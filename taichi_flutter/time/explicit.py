@@ -303,20 +303,27 @@ def energy_balance_of(t, account, t1: float | None = None, t2: float | None = No
 # ------------------------------------------------------------------------------------------------------
 # solver
 # ------------------------------------------------------------------------------------------------------
-LANES = 8
-"""Cases per SIMD block by default (one AVX-512 register of float64)."""
+LANES = 4
+"""Cases per SIMD block by default on a CPU (docs/explicit-solver.md, Performance layout: on paper_1650m
+with the RF plug-in a 4-lane block runs as many case-steps per second per filled lane as an 8-lane one,
+compiles in half the time and leaves fewer lanes idle)."""
+GPU_LANES = 8
+"""Cases per block on CUDA (``parallel``: a thread per block and element or node)."""
 MIN_LANES = 2
 
 
 def default_lanes(n_cases: int, threads: int, arch: str = "cpu") -> int:
-    """The solver's default SIMD width: 1 for a single case; on a CPU :data:`LANES`, halved (down to
-    :data:`MIN_LANES`) while the batch has fewer blocks than ``threads``, so that each thread runs a block
-    of its own with no synchronisation (8 cases on 2 threads: two blocks of 4, 1.6-1.7x one 8-lane block;
-    the per-lane arithmetic is the same, docs/explicit-solver.md, Performance layout)."""
+    """The solver's default SIMD width: 1 for a single case, :data:`GPU_LANES` on CUDA; on a CPU
+    :data:`LANES`, halved (down to :data:`MIN_LANES`) while half of it still holds every case or the
+    batch has fewer blocks than ``threads`` (so that each thread runs a block of its own with no
+    synchronisation: 8 cases on 2 threads are two blocks of 4, 1.6-1.9x one 8-lane block on one thread).
+    The per-lane arithmetic is the same at every width (docs/explicit-solver.md, Performance layout)."""
     if n_cases == 1:
         return 1
+    if arch != "cpu":
+        return GPU_LANES
     lanes = LANES
-    while arch == "cpu" and lanes > MIN_LANES and -(-n_cases // lanes) < threads:
+    while lanes > MIN_LANES and (lanes // 2 >= n_cases or -(-n_cases // lanes) < threads):
         lanes //= 2
     return lanes
 
@@ -352,8 +359,9 @@ class ExplicitSolver:
         True/False: always / never
     bound : displacement (m) beyond which a case is declared unstable (default: 10 x the model's extent);
         also a non-finite value or an angular velocity above ``omega_bound`` (rad/s) stops a case
-    lanes : SIMD width (cases per block); default :func:`default_lanes`: 8, narrowed to 4 or 2 where the
-        batch has fewer 8-lane blocks than ``threads`` (a block per thread), 1 for a single case
+    lanes : SIMD width (cases per block); default :func:`default_lanes`: 4 on a CPU, narrowed to 2 where
+        the batch has fewer blocks than ``threads`` (a block per thread) or 2 lanes hold it; 8 on CUDA; 1
+        for a single case
     assembly : ``"gather"`` (node -> element-end list) or ``"scatter"`` (per-node accumulators)
     layout : ``"auto"`` (default), ``"blocks"``, ``"cooperative"`` or ``"parallel"``
         (:data:`~taichi_flutter.time.explicit_launch.LAYOUTS`); auto: ``parallel`` on CUDA, ``blocks`` on

@@ -122,7 +122,7 @@ def test_concurrent_study_equals_sequential(sequential_and_concurrent):
         # the same spec but for the LCO starts' file, which lives in each OUTDIR (same motions: same SHA-256)
         assert replace(sa, start_motions=None) == replace(sb, start_motions=None)
         assert set(a.recorders) == set(b.recorders) == {"mid_span", "deck", "deck_forces"}
-        # one thread each under pytest-xdist (the session's share of 2 cores, the executor's): the same 8-lane
+        # one thread each under pytest-xdist (the session's share of 2 cores, the executor's): the same
         # blocks. An in-process study with more threads narrows the lanes: round-off equal only
         # (docs/explicit-solver.md), which this bitwise test does not cover
         if a.attrs["lanes"] != b.attrs["lanes"]:

@@ -26,7 +26,8 @@ def test_study_throughput_smoke(tmp_path):
     assert {(row["batch"], row["requested_layout"], row["threads"]) for row in rows} == {
         ("one_block", "auto", 2), ("one_block", "auto", 1), ("one_block", "cooperative", 2), ("study", "auto", 2)}
     for row in rows:
-        lanes = {("auto", 2, 2): 2, ("auto", 1, 2): 8, ("auto", 2, 3): 2, ("cooperative", 2, 2): 8}
+        # (default_lanes: 2 lanes hold 2 cases; 3 cases on 2 threads: two blocks of 2, a thread each)
+        lanes = {("auto", 2, 2): 2, ("auto", 1, 2): 2, ("auto", 2, 3): 2, ("cooperative", 2, 2): 2}
         assert row["lanes"] == lanes[row["requested_layout"], row["threads"], row["cases"]], row
         assert row["layout"] == ("cooperative" if row["requested_layout"] == "cooperative" else "blocks")
         assert row["run_wall_s"] > 0 and row["compile_s"] >= 0

@@ -73,22 +73,23 @@ def test_layouts_are_bitwise_equal(cable_model, geometry):
 
 
 def test_auto_layout_and_lanes(cable_model):
-    """``auto`` on the CPU: ``blocks``, with the lanes narrowed (8 -> 4 -> 2) while the batch has fewer
-    blocks than threads, so that each thread runs a block of its own; a single case 1 lane; the default
-    threads are Taichi's thread cap (:func:`taichi_flutter.backend.cpu_threads`)."""
+    """``auto`` on the CPU: ``blocks`` of 4 lanes, narrowed to 2 while the batch has fewer blocks than
+    threads (so that each thread runs a block of its own) or fits in 2; a single case 1 lane; 8 on CUDA;
+    the default threads are Taichi's thread cap (:func:`taichi_flutter.backend.cpu_threads`)."""
     from taichi_flutter import backend
     from taichi_flutter.time.explicit import default_lanes
 
-    assert [default_lanes(8, t) for t in (1, 2, 4, 8)] == [8, 4, 2, 2]
-    assert [default_lanes(16, t) for t in (1, 2, 4)] == [8, 8, 4]
+    assert [default_lanes(8, t) for t in (1, 2, 4, 8)] == [4, 4, 2, 2]
+    assert [default_lanes(16, t) for t in (1, 2, 4, 8)] == [4, 4, 4, 2]
+    assert [default_lanes(n, 1) for n in (2, 3, 11)] == [2, 4, 4]
     assert default_lanes(3, 2) == 2 and default_lanes(1, 2) == 1 and default_lanes(8, 2, "cuda") == 8
     system = StructuralSystem(cable_model)
     two = ExplicitSolver(system, 8, "linear", threads=2)
     assert (two.layout, two.lanes, two.n_blocks) == ("blocks", 4, 2)
-    assert ExplicitSolver(system, 8, "linear", threads=1).lanes == 8
+    assert ExplicitSolver(system, 8, "linear", threads=1).lanes == 4
     assert ExplicitSolver(system, 8, "linear", threads=2, lanes=8).lanes == 8
     coop = ExplicitSolver(system, 8, "linear", threads=2, layout="cooperative")
-    assert (coop.layout, coop.lanes) == ("cooperative", 8)  # (one block that every thread shares)
+    assert (coop.layout, coop.lanes) == ("cooperative", 4)  # (blocks that every thread shares)
     default = ExplicitSolver(system, 8, "linear")
     assert default.threads == backend.cpu_threads() and default.lanes == default_lanes(8, backend.cpu_threads())
     with pytest.raises(ValueError, match="layout must be"):

@@ -106,11 +106,11 @@ def test_small_suspension_does_not_drift():
 def test_case_alone_equals_case_in_batch(cable_model):
     """Case i run alone equals case i inside a batch of 16 (per-case damping and perturbation amplitudes).
 
-    Alone on 8 lanes: the same 8-lane code on the same lanes as the batch (lanes do not mix), so equal to
-    round-off of nothing; held to 1e-12 relative (measured 0, bitwise).
+    Alone on the batch's lanes (default: 4): the same code on the same lanes as the batch (lanes do not mix),
+    so equal to round-off of nothing; held to 1e-12 relative (measured 0, bitwise).
 
     The default single-case path (1 lane, scalar code) is different arithmetic: LLVM targets the host CPU,
-    so FMA contraction and vector width differ from the 8-lane code and by machine. Its tolerance is
+    so FMA contraction and vector width differ from the multi-lane code and by machine. Its tolerance is
     derived from this run's sensitivity to round-off, measured here: the same alone run with the
     perturbation amplitude changed by one ulp gives ``s1`` (relative to the response; 3.6e-11 on an AVX-512
     Xeon, an amplification of 1.6e5 over 2000 steps of
@@ -120,7 +120,7 @@ def test_case_alone_equals_case_in_batch(cable_model):
     times ``s1``, far below ``n c s1``), so they add as a random walk: ``sqrt(n) c s1`` (1.6e-8 with the
     value above). Measured: 2e-12 (development machine), 1.06e-10 (CI machine), 2.9e-10 (AVX-512 Xeon). The
     discretisation error is orders above either: halving dt changes this response by 6e-4 of its
-    amplitude. The 8-lane singles use the batch's kernel
+    amplitude. The multi-lane singles use the batch's kernel
     layout (``blocks``): a single block could otherwise get the ``cooperative`` layout, another kernel,
     contracted differently (tests/time/test_explicit_layouts.py). ``damping_model="rayleigh"``: with the
     low-pass model the mesh's highest modes are lightly damped instead of overdamped, so the 1-lane
@@ -146,9 +146,10 @@ def test_case_alone_equals_case_in_batch(cable_model):
         return r1.state.u[0] - one.initial.u
 
     du9 = rb.state.u[9] - batch.initial.u
-    s1 = np.abs(alone(9, 8, amps[9] * (1 + np.finfo(float).eps)) - du9).max() / np.abs(du9).max()
+    W = batch.lanes
+    s1 = np.abs(alone(9, W, amps[9] * (1 + np.finfo(float).eps)) - du9).max() / np.abs(du9).max()
     scalar_tol = np.sqrt(n_steps) * 10 * max(s1, np.finfo(float).eps)  # no amplification: s1 = eps
-    for i, lanes, tol in ((0, 8, 1e-12), (9, 8, 1e-12), (15, 8, 1e-12), (9, None, scalar_tol)):
+    for i, lanes, tol in ((0, W, 1e-12), (9, W, 1e-12), (15, W, 1e-12), (9, None, scalar_tol)):
         du = rb.state.u[i] - batch.initial.u
         np.testing.assert_allclose(alone(i, lanes, amps[i]), du, rtol=0, atol=tol * np.abs(du).max())
 
