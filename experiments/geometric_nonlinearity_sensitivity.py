@@ -30,7 +30,13 @@ Variants (one choice changed at a time):
   zero. Nose-up (+) lifts the deck and unloads the hangers, nose-down loads them;
 * ``polar_anchors`` -- the girder's polar mass carried by translational masses at the hanger anchor points
   (bridge builder ``deck.polar_mass_at = "anchors"``, rebuilt from ``bridge.toml``; same total and polar mass,
-  same small-amplitude modes).
+  same small-amplitude modes);
+* ``spine_yaw_inertia`` -- the baseline (polar mass on the spine) plus, at each spine node, the inertia about y
+  and z that the ``polar_anchors`` variant's anchor masses carry about it
+  (:func:`taichi_flutter.bridge.variants.with_cluster_bending_inertia`; on paper_1650m, whose anchors lie at
+  the spine's level, yaw inertia m y^2 only): whether that yaw inertia is what makes ``polar_anchors``
+  differ in large deformation (the rigid cluster's body-frame inertia turns with the twist, so the yaw
+  inertia enters the rotation about the deck's vertical-bending axis as sin^2 of the twist).
 
 Not here (see docs/results.md): the RF constant terms with/without the deck's mean angle (the RF has no
 constant term; its quasi-steady static part acts on the total twist, mean included, and taking the mean
@@ -83,6 +89,7 @@ class Variant:
     hangers_tension_only: bool = True
     static_wind_angle_deg: float | None = None  # mean angle of attack of the static wind load (None: no load)
     polar_mass_at: str = "spine"  # the bridge builder's deck.polar_mass_at
+    anchor_yaw_inertia: bool = False  # + the "anchors" clusters' inertia about y, z at the spine nodes
     duration_factor: float = 1.0  # x --duration (the static wind's step load needs a longer settling)
 
 
@@ -97,6 +104,8 @@ VARIANTS = {
     "polar_anchors": Variant("polar_anchors", "girder polar mass as translational masses at the hanger anchor points "
                              "(bridge builder deck.polar_mass_at = \"anchors\"; rebuilt from bridge.toml)",
                              polar_mass_at="anchors"),
+    "spine_yaw_inertia": Variant("spine_yaw_inertia", "baseline plus, at the spine nodes, the yaw (and pitch) "
+                                 "inertia of polar_anchors' anchor masses", anchor_yaw_inertia=True),
 }
 
 
@@ -108,18 +117,23 @@ def variant_model(base_model_path: Path, variant: Variant, outdir: Path) -> Path
     from taichi_flutter.bridge.variants import with_hanger_tension_only
     from taichi_flutter.model.toml_io import load_model, save_model
 
-    if variant.hangers_tension_only and variant.polar_mass_at == "spine":
+    if variant.hangers_tension_only and variant.polar_mass_at == "spine" and not variant.anchor_yaw_inertia:
         return base_model_path
     outdir.mkdir(parents=True, exist_ok=True)
     path = outdir / "model.toml"
-    if variant.polar_mass_at != "spine":
+
+    def rebuilt(at):
         from taichi_flutter.bridge.builder import build_bridge
         from taichi_flutter.bridge.params import load_bridge_params
 
         params = load_bridge_params(base_model_path.parent / "bridge.toml")
-        model = build_bridge(replace(params, polar_mass_at=variant.polar_mass_at))[0]
-    else:
-        model = load_model(base_model_path)
+        return build_bridge(replace(params, polar_mass_at=at))[0]
+
+    model = rebuilt(variant.polar_mass_at) if variant.polar_mass_at != "spine" else load_model(base_model_path)
+    if variant.anchor_yaw_inertia:
+        from taichi_flutter.bridge.variants import with_cluster_bending_inertia
+
+        model = with_cluster_bending_inertia(model, rebuilt("anchors"))
     save_model(with_hanger_tension_only(model, variant.hangers_tension_only), path)
     return path
 

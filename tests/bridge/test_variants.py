@@ -132,3 +132,29 @@ def test_polar_mass_at_anchors_keeps_the_paper_bridge_frequencies():
         f[at] = {lab: res.frequency[labels.index(lab)] for lab in ("T-S-1", "V-S-1")}
     for lab in ("T-S-1", "V-S-1"):
         assert f["anchors"][lab] == pytest.approx(f["spine"][lab], rel=1e-4)
+
+
+def test_cluster_bending_inertia_is_the_anchor_masses_yaw_and_pitch():
+    """with_cluster_bending_inertia(spine, anchors) on small_suspension: at each station's spine node the added
+    inertia about z is sum m_a y_a^2 and about y sum m_a dz_a^2 over its anchor masses (closed form from the
+    anchors' masses and offsets, round-off 1e-12); about x nothing is added (the spine already carries the polar
+    inertia); a model of another layout is refused, naming the node count."""
+    from dataclasses import replace
+
+    from taichi_flutter.bridge.variants import with_cluster_bending_inertia
+    from tests.helpers.paths import SMALL_PARAMS
+
+    spine, anchors = _build(SMALL_PARAMS, "spine"), _build(SMALL_PARAMS, "anchors")
+    out = with_cluster_bending_inertia(spine, anchors)
+    added = out.nodal_mass - spine.nodal_mass
+    anc = np.asarray(anchors.groups["hanger_anchors"])
+    masters = np.array([_master(anchors, a) for a in anc])
+    r = anchors.coords[anc] - anchors.coords[masters]
+    m = anchors.nodal_mass[anc, 0]
+    assert np.all(m > 0) and np.any(r[:, 1] != 0.0)
+    expect = np.zeros((spine.n_nodes, 2))
+    np.add.at(expect, masters, np.c_[m * r[:, 2] ** 2, m * r[:, 1] ** 2])  # (I_yy, I_zz); r_x = 0
+    np.testing.assert_allclose(added[:, 4:], expect, rtol=1e-12, atol=1e-9 * expect.max())
+    assert np.all(added[:, :4] == 0.0)
+    with pytest.raises(UserError, match="nodes"):
+        with_cluster_bending_inertia(spine, replace(anchors, coords=anchors.coords[:-1], node_ids=anchors.node_ids[:-1]))
