@@ -81,11 +81,11 @@ def run_batches(model, config, batches: list, *, workers: int | None = None, sch
         log(f"{b.name}: reused {b.path} (the same run spec)")
         _advance(bar, model, config, b, "reused")
         done[(b.geometry, b.damping)] = run
-    loops = {b.name: config.loop_seconds(model.n_nodes, float(b.plan.spec.dt), b.damping) for b in todo}
+    loops = {b.name: config.loop_seconds(model.n_nodes, float(b.plan.spec.dt), b.damping, b.geometry) for b in todo}
     n = study_workers(workers, list(loops.values()))
     if todo and scheduler is None and n <= 1:
         done.update(_run_here(model, config, todo, bar, log))
-    elif todo:  # the longest first, so that the last batch to start is a short one
+    elif todo:  # the longest first, so that the last batch to start is a short one (docs/study.md, Concurrency)
         todo = sorted(todo, key=lambda b: -loops[b.name])
         done.update(_run_concurrently(model, config, todo, n if scheduler is None else None, scheduler, bar, log))
     return done
@@ -93,7 +93,8 @@ def run_batches(model, config, batches: list, *, workers: int | None = None, sch
 
 def _advance(bar, model, config, b: StudyBatch, text: str):
     if bar is not None:
-        bar.advance(config.batch_seconds(model.n_nodes, float(b.plan.spec.dt), b.damping), f"{b.name}: {text}")
+        bar.advance(config.batch_seconds(model.n_nodes, float(b.plan.spec.dt), b.damping, b.geometry),
+                    f"{b.name}: {text}")
 
 
 def _run_here(model, config, todo: list, bar, log) -> dict:

@@ -15,6 +15,11 @@ PAPER_GEOMETRIES = (Geometry.STRESS_STIFFENING.value, Geometry.LARGE_DEFORMATION
 ESTIMATED_NODE_CASE_STEPS_PER_S = 3.0e7
 #: compile time of one explicit configuration (s), cold cache, for the estimate
 ESTIMATED_COMPILE_S = 90.0
+#: cost of a step relative to stress stiffening, for the estimate and the study's batch order (the
+#: study's loops, paper_1650m, one thread: large deformation 1.40-1.43x on an AMD EPYC, 1.12-1.13x on an
+#: Intel Xeon; docs/results.md, Run time)
+ESTIMATED_GEOMETRY_COST = {Geometry.LINEAR.value: 1.0, Geometry.STRESS_STIFFENING.value: 1.0,
+                           Geometry.LARGE_DEFORMATION.value: 1.3}
 
 
 @dataclass
@@ -109,16 +114,17 @@ class StudyConfig:
     def estimated_seconds(self, n_nodes: int, dt_undamped: float, dt_damped: float) -> float:
         """Expected wall time of the time-domain part (s) on this project's 2-core machine: one batch per
         geometry and damping ratio, the damped ones at their smaller step."""
-        return len(self.geometries) * sum(self.batch_seconds(n_nodes, dt_damped if xi > 0 else dt_undamped, xi)
-                                          for xi in self.dampings)
+        return sum(self.batch_seconds(n_nodes, dt_damped if xi > 0 else dt_undamped, xi, g)
+                   for g in self.geometries for xi in self.dampings)
 
-    def batch_seconds(self, n_nodes: int, dt: float, damping: float) -> float:
+    def batch_seconds(self, n_nodes: int, dt: float, damping: float, geometry: str) -> float:
         """Expected wall time of one batch (s): compile + steps."""
-        return self.loop_seconds(n_nodes, dt, damping) + ESTIMATED_COMPILE_S
+        return self.loop_seconds(n_nodes, dt, damping, geometry) + ESTIMATED_COMPILE_S
 
-    def loop_seconds(self, n_nodes: int, dt: float, damping: float) -> float:
+    def loop_seconds(self, n_nodes: int, dt: float, damping: float, geometry: str) -> float:
         """Expected wall time of one batch's time loop (s) at step ``dt``."""
-        return self.duration / dt * len(self.speeds_at(damping)) * n_nodes / ESTIMATED_NODE_CASE_STEPS_PER_S
+        return (self.duration / dt * len(self.speeds_at(damping)) * n_nodes * ESTIMATED_GEOMETRY_COST[geometry]
+                / ESTIMATED_NODE_CASE_STEPS_PER_S)
 
     def to_json(self) -> dict:
         return {"model": str(self.model_path), "aero": str(self.aero_path), "speeds": self.speeds.tolist(),
