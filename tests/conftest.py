@@ -1,9 +1,20 @@
 import os
+import signal
 import subprocess
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 import pytest
+
+
+def pytest_configure(config):
+    """A test run started in the background of a shell without job control (``(pytest &)``, nohup in a
+    script) inherits SIGINT ignored, and so does every process it starts (POSIX keeps an ignored signal
+    ignored across exec; the CLI's guard rightly leaves it so). The Ctrl-C tests (tests/cli/test_run_guard.py,
+    tests/io/test_output_guard.py) need it delivered: give this process (each pytest-xdist worker runs this
+    too) Python's default handler back, which its children reset to the default action at exec."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session", autouse=True)
