@@ -220,16 +220,38 @@ class DaskExecutor:
         services = self.client.scheduler_info().get("services", {})
         return self.client.dashboard_link if "dashboard" in services else None
 
+    def slots(self) -> int:
+        """Tasks the cluster runs at once: its workers' threads (at least 1), asked anew each time, so that
+        workers that join a running sweep are used."""
+        workers = self.client.scheduler_info().get("workers", {})
+        return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+
     def map_cases(self, fn, items, *, label: str = "run", on_done=None) -> list:
         """``[fn(item) or CaseFailed for item in items]`` in item order (the run layer's Executor interface),
-        each item a Dask task with ``retries``; ``on_done(index, result)`` as each finishes."""
+        each item a Dask task with ``retries``; ``on_done(index, result)`` as each finishes.
+
+        Items are submitted in order, only as many at a time as the cluster has :meth:`slots`, the next one
+        when one finishes: so each goes to the first free worker, in the caller's order (the study's longest
+        first). Submitted all at once, the scheduler assigns each task to a worker at submission (the 2nd
+        and 4th of four to the same worker, whatever they cost), docs/sweeps.md, Where it runs."""
         from distributed import as_completed
 
         items = list(items)
-        futures = {self.client.submit(fn, item, retries=self.retries, pure=False,
-                                      key=f"{label}-{i}-{time.time_ns()}"): i for i, item in enumerate(items)}
+        futures, pending = {}, as_completed()
+        nxt = 0
+
+        def fill():
+            nonlocal nxt
+            while nxt < len(items) and len(futures) - len(out) < self.slots():
+                fut = self.client.submit(fn, items[nxt], retries=self.retries, pure=False,
+                                         key=f"{label}-{nxt}-{time.time_ns()}")
+                futures[fut] = nxt
+                pending.add(fut)
+                nxt += 1
+
         out = {}
-        for fut in as_completed(list(futures)):
+        fill()
+        for fut in pending:
             i = futures[fut]
             try:
                 res = fut.result()
@@ -238,6 +260,7 @@ class DaskExecutor:
             out[i] = res
             if on_done is not None:
                 on_done(i, res)
+            fill()
         return [out[i] for i in range(len(items))]
 
     def run_batches(self, tasks: list[BatchTask], on_done=None) -> list[BatchOutcome]:
