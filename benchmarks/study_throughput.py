@@ -269,7 +269,7 @@ def summarise(rows, fd_s, geometries, threads, cores, study_duration) -> dict:
     out["cooperative_speedups"] = coop
     out["compile_s"] = {f"{r['geometry']} xi={r['damping']:g} C={r['cases']} {r['layout']}": r["compile_s"]
                         for r in rows if r["cache"] == "cold"}
-    # the paper study: per geometry its undamped batch (2 blocks) and its damped one (1 block), one thread each
+    # the paper study: per geometry its undamped batch and its damped one, one thread each
     jobs, ok = [], True
     warm = [r for r in rows if r["cache"] == "warm"] or rows
     overhead = float(np.median([r["process_wall_s"] - r["run_wall_s"] - (r["compile_s"] if r["cache"] == "cold" else 0)

@@ -49,12 +49,10 @@ def cluster_inertia(model) -> np.ndarray:
     slaves' nodal masses carry, as a diagonal: ``sum_s m_s (|r|^2 - r_k^2)``, ``r`` the slave's offset from
     the master in the reference coordinates (the slaves' own rotational inertia and the products of
     inertia are not in it; they are zero for the builder's anchors, which lie symmetric in y)."""
+    master, slave = np.asarray(model.rigid_links.master, int), np.asarray(model.rigid_links.slave, int)
+    r = model.coords[slave] - model.coords[master]
     out = np.zeros((model.n_nodes, 3))
-    links = model.rigid_links
-    for m, s in zip(np.asarray(links.master, int), np.asarray(links.slave, int)):
-        r = model.coords[s] - model.coords[m]
-        mass = float(model.nodal_mass[s, 0])
-        out[m] += mass * (float(r @ r) - r * r)
+    np.add.at(out, master, model.nodal_mass[slave, :1] * (np.sum(r * r, axis=1, keepdims=True) - r * r))
     return out
 
 

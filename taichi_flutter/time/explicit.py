@@ -394,10 +394,14 @@ class ExplicitSolver:
         if assembly not in ("gather", "scatter"):
             raise ValueError(f"assembly must be 'gather' or 'scatter', got {assembly!r}")
         self.threads = int(threads) if threads is not None else backend.cpu_threads()
-        self.layout = self._layout(layout, arch, assembly)
+        import taichi as ti
+
+        # the backend actually running (an earlier init may have started CUDA whatever ``arch`` says)
+        running = "cuda" if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
+        self.layout = self._layout(layout, running, assembly)
         # (narrowed for a thread per block: only where each block has a thread of its own)
         self.lanes = int(lanes) if lanes is not None else default_lanes(
-            self.n_cases, self.threads if self.layout == "blocks" else 1, arch)
+            self.n_cases, self.threads if self.layout == "blocks" else 1, running)
         self.n_blocks = -(-self.n_cases // self.lanes)
         self.load_case = load_case
         self.verbose = verbose
@@ -472,9 +476,7 @@ class ExplicitSolver:
         from .explicit_launch import LAYOUTS
 
         if layout == "auto":
-            import taichi as ti
-
-            if arch == "cuda" or ti.lang.impl.current_cfg().arch == ti.cuda:  # the backend actually running
+            if arch == "cuda":  # (the backend actually running, __init__)
                 return "parallel"
             # a thread per block (the lanes narrowed so that every thread has one: default_lanes); not
             # "cooperative", which spins on a core that is taken (docs/explicit-solver.md)
