@@ -100,6 +100,15 @@ def rf_matrices(rf: ti.template(), k: ti.i32, g1: ti.f64, U: ti.f64, B: ti.f64, 
 
 
 @ti.func
+def about_mean(x, m: ti.template(), mean: ti.f64):
+    """Motion ``x`` with ``mean`` taken from component ``m``: what the stiffness term (the RF constant terms,
+    Eq. 37) acts on where the deck's mean twist is left out of it (``mean_angle = "excluded"``)."""
+    y = ti.Vector([x[0], x[1], x[2]], ti.f64)
+    y[m] -= mean
+    return y
+
+
+@ti.func
 def rf_lag_force(rf: ti.template(), phi: ti.template(), row: ti.i32, k: ti.i32, g1: ti.f64, U: ti.f64,
                  B: ti.f64, rho: ti.f64):
     """Physical lag-state forces (L, D, M) = q Df W phi at the bracket (k, g1)."""

@@ -46,6 +46,9 @@ from taichi_flutter.aero.rational_function import RFModel
 
 TRACKER_FIELDS = ("x1", "x2", "ext", "ext_type", "amp", "mean", "n_est", "n_samples")
 TRACKER_SIZE = len(TRACKER_FIELDS)
+#: whether the stiffness term (the RF constant terms, Eq. 37) acts on the deck's mean twist: "included" (the
+#: quasi-steady static load of Eqs. 35-36 on the mean too) or "excluded" (on the twist about the tracked mean)
+MEAN_ANGLE = ("included", "excluded")
 
 
 class TimeDomainRF:

@@ -10,6 +10,10 @@ DAMPING_MODELS = ("lowpass", "rayleigh")
 """How the explicit solver applies the stiffness-proportional term (``docs/explicit-solver.md``): through a
 first-order low-pass filter (``lowpass``, the default) or as ``beta K v`` (``rayleigh``)."""
 DEFAULT_DAMPING_MODEL = "lowpass"
+#: the tangent K of the Rayleigh stiffness term beta K v in large deformation: the current one ("committed":
+#: the explicit solver's directional derivative of the internal force, the implicit solver's step-start
+#: tangent) or the initial (dead-load) one; the constant geometries have only the latter
+RAYLEIGH_STIFFNESS = ("committed", "initial")
 
 
 def rayleigh_coefficients(omega_i: float, omega_j: float, xi_i: float, xi_j: float) -> tuple[float, float]:

@@ -85,7 +85,7 @@ def _wind_plugin(batch: Batch):
     try:
         return SelfExcitedForces(batch.model, batch.rf, batch.speeds(), rho=wd.air_density, group="deck",
                                  frozen_amplitude=wd.frozen_amplitude, initial_amplitude=batch.tracker_start(),
-                                 reference_u=batch.initial.u)
+                                 reference_u=batch.initial.u, mean_angle=wd.mean_angle or "included")
     except ValueError as exc:
         raise UserError(f"{batch.spec.where('wind.rf', wd.rf)}: {exc}") from None
 
@@ -185,6 +185,7 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
         "rf_sha256": spec.wind.rf_sha256 if spec.wind else None, "rho": spec.wind.air_density if spec.wind else None,
         "frozen_amplitude": spec.wind.frozen_amplitude if spec.wind else None,
         "damping_model": spec.damping_model,
+        "mean_angle": spec.wind.mean_angle if spec.wind else None, "rayleigh_stiffness": spec.rayleigh_stiffness,
     }
     wall_before, resumed_from, prev = 0.0, None, None
     if resume:
@@ -208,6 +209,8 @@ def _run_explicit(batch: Batch, out, *, resume, log, progress, t_wall0, hooks) -
     extra = {} if spec.damping_model is None else {"damping_model": spec.damping_model}
     if spec.layout is not None:
         extra["layout"] = spec.layout
+    if spec.rayleigh_stiffness is not None:
+        extra["rayleigh_stiffness"] = spec.rayleigh_stiffness
     step_every = [r.every for r in recorders if r.step_channels]
     if step_every:  # the applied forces are recorded: the energy account at their rate (docs/results-file.md)
         extra["energy_every"] = min(step_every)

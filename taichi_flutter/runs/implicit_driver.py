@@ -64,6 +64,7 @@ class CaseJob:
     bound: float
     omega_bound: float
     wind: WindJob | None
+    rayleigh_stiffness: str = "committed"
 
 
 @dataclass
@@ -130,6 +131,7 @@ def run_case(job: CaseJob) -> CaseOutcome:
                                    group="deck", initial_amplitude=w.tracker0, reference_u=state0.u)
     solver = ImplicitSolver(system, job.dt, job.scheme, geometry=job.geometry, dead_load=job.load_case,
                             state0=state0, rayleigh=job.rayleigh, external=hook, newton=job.newton,
+                            rayleigh_stiffness=job.rayleigh_stiffness,
                             predictor=job.predictor)
     ds = solver.initial(displacement=job.displacement, velocity=job.velocity)
     n, dt = int(job.n_steps), float(job.dt)
@@ -205,7 +207,8 @@ def case_jobs(batch: Batch, dt: float, n_steps: int, recorders) -> list[CaseJob]
                             n_steps=n_steps, scheme=ig.scheme(), newton=ig.newton or "full",
                             predictor=ig.predictor or "displacement", load_case=batch.load_case,
                             rayleigh=(float(batch.alpha[c]), float(batch.beta[c])), displacement=disp, velocity=vel,
-                            recorders=recs, bound=bound, omega_bound=omega_bound, wind=wind))
+                            recorders=recs, bound=bound, omega_bound=omega_bound, wind=wind,
+                            rayleigh_stiffness=spec.rayleigh_stiffness or "committed"))
     return jobs
 
 
@@ -277,6 +280,10 @@ def _run_implicit(batch: Batch, out, executor, log, progress, t_wall0, guard) ->
     if spec.damping_model is not None:
         raise UserError(f"{spec.where('damping_model', spec.damping_model)}: not available with "
                         f"{spec.where('integrator.name')} {spec.integrator.name} (Rayleigh damping only)")
+    if spec.wind is not None and spec.wind.mean_angle not in (None, "included"):
+        raise UserError(f"{spec.where('wind.mean_angle', spec.wind.mean_angle)}: not available with "
+                        f"{spec.where('integrator.name')} {spec.integrator.name} (the explicit integrator's "
+                        f"sensitivity option)")
     executor = executor or LocalExecutor(progress=progress)
     dt = float(spec.dt)
     n_steps = n_steps_of(spec, dt)

@@ -19,7 +19,8 @@ from taichi_flutter.runs.recorders import DOFS, RecorderSpec
 from taichi_flutter.runs.spec import (ARCHS, DEFAULT_AIR_DENSITY, DEFAULT_DAMPING_MODES, DEFAULT_MODES,
                                       IMPLICIT_INTEGRATORS, INTEGRATORS, IntegratorSpec, RunSpec, WindSpec,
                                       check_spec)
-from taichi_flutter.fem.damping import DAMPING_MODELS
+from taichi_flutter.aero.timedomain import MEAN_ANGLE
+from taichi_flutter.fem.damping import DAMPING_MODELS, RAYLEIGH_STIFFNESS
 
 _UNITS = {"m": (1.0, "m"), "mm": (1e-3, "m"), "rad": (1.0, "rad"), "deg": (np.pi / 180.0, "rad")}
 _QTY = re.compile(r"^\s*([-+0-9.eE:]+?)\s*(mm|m|deg|rad)\s*$")
@@ -30,7 +31,8 @@ BATCH_OPTIONS = {"model": None, "geometry": "large-deformation", "duration": Non
                  "rho": DEFAULT_AIR_DENSITY, "frozen_amplitude": None, "record": None, "load_case": None,
                  "modes": DEFAULT_MODES, "checkpoint_every": None, "arch": "cpu", "integrator": "explicit",
                  "newmark_gamma": None, "newmark_beta": None, "hht_alpha": None, "rho_inf": None, "newton": None,
-                 "predictor": None, "damping_model": None, "layout": None}
+                 "predictor": None, "damping_model": None, "layout": None, "mean_angle": None,
+                 "rayleigh_stiffness": None}
 
 
 def register_batch_options(p):
@@ -61,6 +63,9 @@ def register_batch_options(p):
                    help="how the explicit solver applies the Rayleigh stiffness term: lowpass (default: beta K v "
                         "through a first-order low-pass filter, so the time step stays the undamped one) or "
                         "rayleigh (beta K v as it is: the step shrinks with beta; docs/explicit-solver.md)")
+    p.add_argument("--rayleigh-stiffness", default=None, choices=RAYLEIGH_STIFFNESS,
+                   help="large deformation: the tangent of the Rayleigh stiffness term, committed (default: the "
+                        "current one) or initial (the dead-load state's; docs/explicit-solver.md)")
     p.add_argument("--layout", default=None, metavar="LAYOUT",
                    help="how the explicit solver's CPU threads share a batch: blocks (a thread per block of 8 "
                         "cases), cooperative (every thread on every block) or parallel (the GPU's); default: the "
@@ -73,6 +78,9 @@ def register_batch_options(p):
     p.add_argument("--frozen-amplitude", default=None, metavar="VALUE[UNIT]",
                    help="hold the RF coefficients at this amplitude (e.g. 2deg) instead of tracking it "
                         "(verification against the frequency domain)")
+    p.add_argument("--mean-angle", default=None, choices=MEAN_ANGLE,
+                   help="whether the RF stiffness term acts on the deck's mean twist: included (default, the "
+                        "paper's Eqs. 35-37) or excluded (about the tracked mean; docs/self-excited-forces.md)")
     p.add_argument("--record", action="append", default=None, metavar="SPEC",
                    help="recorder: nodes=GROUP|mid|all|ID+ID..,dofs=uz+rx+...,every=0.02s|STEPS[,name=NAME]; "
                         "repeatable (default: the deck mid-span node, all DOFs, every 0.02 s, and the deck "
@@ -270,6 +278,8 @@ def spec_from_args(args) -> RunSpec:
         raise UserError("--rf needs --speeds (one set of cases per mean wind speed)")
     if args.frozen_amplitude is not None and args.rf is None:
         raise UserError("--frozen-amplitude needs --rf")
+    if getattr(args, "mean_angle", None) is not None and args.rf is None:
+        raise UserError("--mean-angle needs --rf")
     if args.cases is not None and args.cases < 1:
         raise UserError(f"--cases {args.cases}: must be at least 1")
     table = CaseTable.combine(speeds, dampings, perturbs or [None], rayleigh=rayleigh)
@@ -290,12 +300,13 @@ def spec_from_args(args) -> RunSpec:
             frozen = float(vals[0])
         rf = _existing(args.rf, "--rf")
         wind = WindSpec(rf=rf, rf_sha256=file_sha256(rf), air_density=float(args.rho), frozen_amplitude=frozen,
-                        frozen_amplitude_unit=unit)
+                        frozen_amplitude_unit=unit, mean_angle=getattr(args, "mean_angle", None))
     spec = RunSpec(model=model, model_sha256=file_sha256(model), duration=float(args.duration), cases=table,
                    geometry=args.geometry, integrator=integrator, dt=dt, load_case=args.load_case, wind=wind,
                    damping_modes=damping_modes, recorders=records, modes=int(args.modes),
                    checkpoint_every=args.checkpoint_every, arch=args.arch,
-                   damping_model=getattr(args, "damping_model", None), layout=getattr(args, "layout", None))
+                   damping_model=getattr(args, "damping_model", None), layout=getattr(args, "layout", None),
+                   rayleigh_stiffness=getattr(args, "rayleigh_stiffness", None))
     return check_spec(spec)
 
 

@@ -77,6 +77,8 @@ def common_attrs(batch: Batch, complete: bool) -> dict:
         "integrator": spec.integrator.name,
         "arch": spec.arch,
         "damping_model": spec.damping_model,
+        "rayleigh_stiffness": spec.rayleigh_stiffness or "committed",
+        "mean_angle": (wind.mean_angle or "included") if wind else None,
         "rf_path": wind.rf if wind else None,
         "rf_sha256": wind.rf_sha256 if wind else None, "air_density": wind.air_density if wind else None,
         "damping_modes": ",".join(book.describe(j) for j in damp_modes) if damp_modes else None,

@@ -17,6 +17,7 @@ from functools import cached_property
 from pathlib import Path
 
 from taichi_flutter.errors import UserError
+from taichi_flutter.fem.damping import RAYLEIGH_STIFFNESS
 from taichi_flutter.fem.geometry import GEOMETRIES
 from taichi_flutter.runs.cases import Case, CaseTable, Perturbation
 from taichi_flutter.runs.recorders import RecorderSpec
@@ -42,7 +43,8 @@ OPTION_OF = {
     "integrator.newmark_beta": "--newmark-beta", "integrator.hht_alpha": "--hht-alpha",
     "integrator.rho_inf": "--rho-inf", "integrator.newton": "--newton", "integrator.predictor": "--predictor",
     "wind.rf": "--rf", "wind.air_density": "--rho", "wind.frozen_amplitude": "--frozen-amplitude",
-    "recorders": "--record", "layout": "--layout",
+    "recorders": "--record", "layout": "--layout", "wind.mean_angle": "--mean-angle",
+    "rayleigh_stiffness": "--rayleigh-stiffness",
 }
 _SCHEME_OF = {"newmark_gamma": "newmark", "newmark_beta": "newmark", "hht_alpha": "hht",
               "rho_inf": "generalized-alpha"}
@@ -95,13 +97,16 @@ class IntegratorSpec:
 class WindSpec:
     """Self-excited forces of a rational-function model on the deck: the RF file and its SHA-256, the air
     density (kg/m^3) and, optionally, the amplitude at which the RF coefficients are frozen (SI, in
-    ``frozen_amplitude_unit``: rad for an RF model with torsion levels, m for heave levels)."""
+    ``frozen_amplitude_unit``: rad for an RF model with torsion levels, m for heave levels); ``mean_angle``:
+    whether the stiffness term acts on the deck's mean twist (None: ``included``, the paper's model;
+    ``excluded``: about the tracked mean; docs/self-excited-forces.md)."""
 
     rf: str
     rf_sha256: str
     air_density: float = DEFAULT_AIR_DENSITY
     frozen_amplitude: float | None = None
     frozen_amplitude_unit: str | None = None
+    mean_angle: str | None = None
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,9 @@ class RunSpec:
     :func:`taichi_flutter.runs.recorders.default_recorders`; ``load_case=None`` takes ``dead`` where the model
     has it and a saved initial state; ``damping_modes`` are the two modes of the cases' damping ratios
     (labels or 1-based numbers); ``damping_model=None`` and ``layout=None`` are the solver's defaults
-    (``layout``: how the explicit solver's threads share the work, ``docs/explicit-solver.md``); ``start_motions`` (with its
+    (``layout``: how the explicit solver's threads share the work, ``docs/explicit-solver.md``);
+    ``rayleigh_stiffness``: the tangent of the Rayleigh stiffness term in large deformation (None:
+    ``committed``, the current one; ``initial``: the dead-load state's); ``start_motions`` (with its
     SHA-256) is the file of the flutter-branch motions of the cases with ``start = "lco"``
     (:mod:`taichi_flutter.runs.starts`). ``origin`` (the spec file, or "" for one built from options) only
     names fields in messages.
@@ -134,6 +141,7 @@ class RunSpec:
     arch: str = "cpu"
     damping_model: str | None = None
     layout: str | None = None
+    rayleigh_stiffness: str | None = None
     start_motions: str | None = None
     start_motions_sha256: str | None = None
     origin: str = field(default="", compare=False, repr=False)
@@ -173,7 +181,8 @@ class RunSpec:
              "geometry": self.geometry, "dt": self.dt, "duration": self.duration, "load_case": self.load_case,
              "modes": self.modes, "arch": self.arch, "checkpoint_every": self.checkpoint_every,
              "damping_modes": list(self.damping_modes) if self.damping_modes is not None else None,
-             "damping_model": self.damping_model, "layout": self.layout, "start_motions": self.start_motions,
+             "damping_model": self.damping_model, "layout": self.layout,
+             "rayleigh_stiffness": self.rayleigh_stiffness, "start_motions": self.start_motions,
              "start_motions_sha256": self.start_motions_sha256,
              "integrator": _drop_none({f.name: getattr(self.integrator, f.name) for f in fields(IntegratorSpec)})}
         if self.wind is not None:
@@ -274,6 +283,13 @@ def check_spec(spec: RunSpec) -> RunSpec:
                             if spec.origin else "--rf needs --speeds (one set of cases per mean wind speed)")
         if not (math.isfinite(spec.wind.air_density) and spec.wind.air_density > 0):
             raise UserError(f"{w('wind.air_density', spec.wind.air_density)}: the air density must be > 0 kg/m^3")
+        if spec.wind.mean_angle is not None:
+            from taichi_flutter.aero.timedomain import MEAN_ANGLE
+
+            if spec.wind.mean_angle not in MEAN_ANGLE:
+                raise UserError(f"{w('wind.mean_angle', spec.wind.mean_angle)}: use {' or '.join(MEAN_ANGLE)} "
+                                f"(whether the RF stiffness term acts on the deck's mean twist; "
+                                f"docs/self-excited-forces.md)")
     names = [r.name for r in spec.recorders]
     if len(set(names)) != len(names):
         raise UserError(f"{w('recorders') if spec.origin else '--record'}: two recorders have the same name; "
@@ -294,6 +310,9 @@ def check_spec(spec: RunSpec) -> RunSpec:
         if spec.damping_model not in DAMPING_MODELS:
             raise UserError(f"{w('damping_model', spec.damping_model)}: unknown damping model (use "
                             f"{', '.join(DAMPING_MODELS)}; docs/explicit-solver.md)")
+    if spec.rayleigh_stiffness is not None and spec.rayleigh_stiffness not in RAYLEIGH_STIFFNESS:
+        raise UserError(f"{w('rayleigh_stiffness', spec.rayleigh_stiffness)}: use {' or '.join(RAYLEIGH_STIFFNESS)} "
+                        f"(the tangent of the Rayleigh stiffness term in large deformation; docs/explicit-solver.md)")
     if spec.layout is not None:
         from taichi_flutter.time.explicit_launch import LAYOUTS
 
@@ -362,7 +381,7 @@ def _check_integrator(spec: RunSpec):
 # ------------------------------------------------------------------------------------------------------
 _TOP = {"spec_version", "model", "model_sha256", "geometry", "dt", "duration", "load_case", "modes", "arch",
         "checkpoint_every", "damping_modes", "damping_model", "layout", "integrator", "wind", "recorders", "cases",
-        "start_motions", "start_motions_sha256"}
+        "start_motions", "start_motions_sha256", "rayleigh_stiffness"}
 _BATCH_ONLY = {"geometry", "integrator", "dt", "model", "duration", "load_case", "arch"}
 _CASE = {"wind_speed", "damping_ratio", "rayleigh_alpha", "rayleigh_beta", "start", "start_amplitude", "perturbation"}
 _PERT = {"mode", "amplitude", "unit", "dof", "node_id", "kind"}
@@ -436,7 +455,8 @@ def load_spec(path) -> RunSpec:
         unit = wt.get("frozen_amplitude_unit", (str,))
         wind = WindSpec(rf=_file(wt, "rf", base, rf_sha, "rf_sha256"), rf_sha256=rf_sha,
                         air_density=wt.get("air_density", (float,), DEFAULT_AIR_DENSITY),
-                        frozen_amplitude=wt.get("frozen_amplitude", (float,)), frozen_amplitude_unit=unit)
+                        frozen_amplitude=wt.get("frozen_amplitude", (float,)), frozen_amplitude_unit=unit,
+                        mean_angle=wt.get("mean_angle", (str,)))
         if (wind.frozen_amplitude is None) != (unit is None) or unit not in (None, "m", "rad"):
             raise UserError(f"{wt.name('frozen_amplitude_unit')} = {unit!r}: give frozen_amplitude (SI) with its "
                             f"unit 'rad' or 'm', or neither")
@@ -455,6 +475,7 @@ def load_spec(path) -> RunSpec:
                    recorders=recorders, modes=top.get("modes", (int,), DEFAULT_MODES), arch=top.get("arch", (str,), "cpu"),
                    checkpoint_every=top.get("checkpoint_every", (float,)),
                    damping_model=top.get("damping_model", (str,)), layout=top.get("layout", (str,)),
+                   rayleigh_stiffness=top.get("rayleigh_stiffness", (str,)),
                    start_motions=starts,
                    start_motions_sha256=top.get("start_motions_sha256", (str,)), origin=str(path))
     return check_spec(spec)

@@ -17,7 +17,8 @@ time-step limit: ``docs/explicit-solver.md``. In short:
 * Rayleigh damping ``alpha M v + beta K_t v`` with ``K_t v(n-1/2) = (f_int(n) - f_int(n-1))/dt``: the
   directional derivative of the internal force along the motion of the last step (exact for the
   constant geometries, second order for large deformation), so it grows with the amplitude where the
-  tangent does (paper Fig. 17b); by default (``damping_model="lowpass"``) the ``beta`` term passes a
+  tangent does (paper Fig. 17b); ``rayleigh_stiffness="initial"``: ``beta K_0 v(n-1/2)`` with the tangent
+  of the initial (dead-load) state in large deformation too; by default (``damping_model="lowpass"``) the ``beta`` term passes a
   first-order low-pass filter of cut-off 20 x the higher Rayleigh frequency, so that it no longer sets the
   time step (the two Rayleigh modes keep their ratios exactly);
 * kernel layouts: a thread per case block (default on a CPU), all threads on every block
@@ -349,6 +350,9 @@ class ExplicitSolver:
         :func:`taichi_flutter.fem.damping.lowpass_cutoff`: 20 x the higher Rayleigh frequency)
     damping_frequencies : ``(omega_1, omega_2)`` (rad/s) of the Rayleigh modes of ``rayleigh=`` (taken
         from ``damping=``): their ratios are kept exact under ``lowpass``
+    rayleigh_stiffness : the tangent K of the stiffness term in large deformation: ``"committed"`` (default,
+        the current one, as above) or ``"initial"`` (the initial state's, ``K_0 v`` from its block rows);
+        the constant geometries have one tangent, so both are the same there
     plugins : :class:`~taichi_flutter.time.explicit_plugins.NodalForcePlugin` instances (per-case nodal
         forces, aerodynamic lag states)
     recorders : :class:`Recorder` instances
@@ -383,7 +387,7 @@ class ExplicitSolver:
                  assembly: str = "gather", arch: str = "cpu", rotary_floor: bool = True, chunk: int = DEFAULT_CHUNK,
                  verbose: bool = False, damping_model: str = DEFAULT_DAMPING_MODEL, damping_cutoff=None,
                  damping_frequencies=None, layout: str = "auto", threads: int | None = None,
-                 energy_every: int = 0):
+                 energy_every: int = 0, rayleigh_stiffness: str = "committed"):
         backend.init(arch)
         self.system = model if isinstance(model, StructuralSystem) else StructuralSystem(model, rotary_floor)
         self.model = self.system.model
@@ -409,6 +413,12 @@ class ExplicitSolver:
         if damping is not None and damping_frequencies is None:
             damping_frequencies = (damping[1], damping[2])
         self.damping_model = damping_model
+        from ..fem.damping import RAYLEIGH_STIFFNESS
+
+        if rayleigh_stiffness not in RAYLEIGH_STIFFNESS:
+            raise ValueError(f"rayleigh_stiffness must be one of {RAYLEIGH_STIFFNESS}, got {rayleigh_stiffness!r}")
+        self.rayleigh_stiffness = rayleigh_stiffness
+        k0 = rayleigh_stiffness == "initial" and not self.geometry.constant_stiffness
         kd = kernel_damping(*self.rayleigh, damping_model, damping_cutoff, damping_frequencies)
         self.alpha, self.beta, self.cutoff = kd.alpha, kd.beta, kd.cutoff
         self.plugins = list(plugins)
@@ -420,7 +430,8 @@ class ExplicitSolver:
         self.f_dead = self.system.external_force(load_case)
         self._check_nodes()
         self.plan: ExplicitPlan = explicit_plan(self.system, self.initial, self.geometry, self.f_dead,
-                                                [n for pl in self.plugins for n in pl.nodes])
+                                                [n for pl in self.plugins for n in pl.nodes],
+                                                initial_tangent=k0 and bool(np.any(self.beta != 0.0)))
         for pl in self.plugins:
             pl.validate(self.plan)
         self.chunk = int(chunk)
@@ -440,7 +451,7 @@ class ExplicitSolver:
                                        recorders=self.recorders, assembly=assembly, bound=self.bound,
                                        omega_bound=omega_bound, lowpass=damping_model == "lowpass",
                                        layout=self.layout, n_threads=self.threads, energy_every=self.energy_every,
-                                       energy_samples=self._energy.samples_per_chunk)
+                                       energy_samples=self._energy.samples_per_chunk, initial_tangent_damping=k0)
         self.info = {"build_s": _time.perf_counter() - t0}
         self.program.alpha.from_numpy(lanes_from_cases(self.alpha, self.n_blocks, self.lanes))
         self.program.beta.from_numpy(lanes_from_cases(self.beta, self.n_blocks, self.lanes))

@@ -57,7 +57,7 @@ class ExplicitProgram:
     def __init__(self, plan: ExplicitPlan, n_blocks: int, lanes: int, geometry: str, with_beta: bool, plugins,
                  recorders, assembly: str = "gather", bound: float = 1e3, omega_bound: float = 1e4,
                  lowpass: bool = False, layout: str = "blocks", n_threads: int = 1, energy_every: int = 0,
-                 energy_samples: int = 0):
+                 energy_samples: int = 0, initial_tangent_damping: bool = False):
         self.plan = plan
         self.B = int(n_blocks)
         self.W = int(lanes)
@@ -65,6 +65,10 @@ class ExplicitProgram:
         self.linear = Geometry.of(geometry).constant_stiffness
         self.with_beta = bool(with_beta)
         self.lowpass = bool(lowpass) and self.with_beta
+        # large deformation: the stiffness damping on the initial tangent, beta K_0 v (plan.constant holds K_0)
+        self.k0_damping = bool(initial_tangent_damping) and self.with_beta and not self.linear
+        if self.k0_damping and plan.constant is None:
+            raise ValueError("initial-tangent damping needs the plan's initial tangent (explicit_plan(initial_tangent=True))")
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
         if layout != "blocks" and assembly != "gather":
@@ -131,11 +135,12 @@ class ExplicitProgram:
         self.kappa = self._lanes("kappa", (B,))  # low-pass damping: 1 - exp(-cutoff dt) (set per dt)
         self.claim = self._scalar("claim", (1,), i32)  # cooperative layout: work items claimed / done
         self.done = self._scalar("done", (1,), i32)
-        if self.linear:
+        if self.linear or self.k0_damping:  # the constant (or initial) tangent in block-sparse rows
             self.kb_ptr = self._scalar("kb_ptr", (N + 1,), i32)
-            nnzb = max(len(c.kb_col), 1)
+            nnzb = max(len(p.constant.kb_col), 1)
             self.kb_col = self._scalar("kb_col", (nnzb,), i32)
             self.kb_val = self._scalar("kb_val", (nnzb, 6, 6))
+        if self.linear:
             self.f0 = self._scalar("f0", (N, 6))
             self.q = self._lanes("q", (B, N, 6))
             self.qd = self._lanes("qd", (B, N, 6))
@@ -162,8 +167,11 @@ class ExplicitProgram:
             self.v = self._lanes("v", (B, N, 3))
             self.w = self._lanes("w", (B, N, 3))
             self.fres = self._lanes("fres", (B, N, 6))
-            if self.with_beta:
+            if self.k0_damping:
+                self.kv = self._lanes("kv", (B, N, 6))  # K_0 v of the step's start velocities
+            elif self.with_beta:
                 self.fprev = self._lanes("fprev", (B, N, 6))
+            if self.with_beta:
                 if self.lowpass:
                     self.fdamp = self._lanes("fdamp", (B, N, 6))
             if self.assembly == "gather":
@@ -211,10 +219,12 @@ class ExplicitProgram:
         self.fail_node.from_numpy(-np.ones((self.B, self.W), np.int32))
         self.fail_cand.from_numpy(np.full((self.B, self.W), NO_FAILURE, np.int32))
         self.kappa.from_numpy(np.ones((self.B, self.W)))
+        if self.linear or self.k0_damping:
+            k = p.constant
+            put(self.kb_ptr, k.kb_ptr, np.int32)
+            put(self.kb_col, pad(np.asarray(k.kb_col, np.int32), 1), np.int32)
+            put(self.kb_val, pad(np.asarray(k.kb_val), 1))
         if self.linear:
-            put(self.kb_ptr, c.kb_ptr, np.int32)
-            put(self.kb_col, pad(np.asarray(c.kb_col, np.int32), 1), np.int32)
-            put(self.kb_val, pad(np.asarray(c.kb_val), 1))
             put(self.f0, c.f0)
         else:
             put(self.spring, p.spring)

@@ -21,11 +21,12 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
     """The corotational element pass and node update over the fields of ``prog`` (an ``ExplicitProgram``)."""
     W, B, N, E, T = prog.W, prog.B, prog.N, prog.E, prog.T
     with_beta, gather = prog.with_beta, prog.assembly == "gather"
+    k0_damping = prog.k0_damping  # the stiffness damping on the initial tangent: beta K_0 v
     plugins = prog.plugins
     energy, step_channels = prog.energy_every > 0, prog.step_channels
     zero, load_R, store_R, load3, store3 = ops.zero, ops.load_R, ops.store_R, ops.load3, ops.store3
     node_scalar3, minv6, mass6, check = ops.node_scalar3, ops.minv6, ops.mass6, ops.check
-    stiffness_damping, account = ops.stiffness_damping, ops.account
+    stiffness_damping, damping_filter, account = ops.stiffness_damping, ops.damping_filter, ops.account
     plugin_forces, plugin_advance = ops.plugin_forces, ops.plugin_advance
 
     @ti.func
@@ -86,11 +87,48 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
                 prog.facc[b, n2, i] = prog.facc[b, n2, i] + Nf * ev[i]
 
     @ti.func
+    def initial_tangent_rate(b, n):
+        """``kv = K_0 v`` at node n: the initial tangent's block row times the start-of-step velocities
+        (spatial angular velocities; slaves are condensed into K_0, their masters' columns), read before
+        any node moves (the element phase), so the node order does not matter."""
+        if ti.static(k0_damping):
+            if prog.kind[n] != 2:
+                kv = _vars([zero() for _ in ti.static(range(6))])
+                for k in range(prog.kb_ptr[n], prog.kb_ptr[n + 1]):
+                    m = prog.kb_col[k]
+                    om = load3(prog.w, b, m)
+                    ws = _vars(om)
+                    if prog.kind[m] == 0:  # body-frame angular velocity
+                        wb = g_mv(load_R(b, m), om)
+                        for i in ti.static(range(3)):
+                            ws[i] = wb[i]
+                    vm = (prog.v[b, m, 0], prog.v[b, m, 1], prog.v[b, m, 2], ws[0], ws[1], ws[2])
+                    for i in ti.static(range(6)):
+                        for j in ti.static(range(6)):
+                            kv[i] += prog.kb_val[k, i, j] * vm[j]
+                for i in ti.static(range(6)):
+                    prog.kv[b, n, i] = kv[i]
+
+    @ti.func
     def elements(b):
         for e in range(E):
             beam_element(b, e)
         for t in range(T):
             truss_element(b, t)
+        if ti.static(k0_damping):
+            for n in range(N):
+                initial_tangent_rate(b, n)
+
+    @ti.func
+    def damping_force(b, n, i, f, beta, kappa, dt):
+        """The stiffness-proportional damping force of DOF i at node n: ``beta K_t v`` from the internal
+        force ``f`` and its last value (the current tangent) or ``beta K_0 v`` (the initial one)."""
+        fd = zero()
+        if ti.static(k0_damping):
+            fd = damping_filter(b, n, i, beta * prog.kv[b, n, i], kappa)
+        else:
+            fd = stiffness_damping(b, n, i, f, prog.fprev, beta, kappa, dt)
+        return fd
 
     @ti.func
     def node_force(b, n):
@@ -187,7 +225,7 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
             net = fe - f[i]
             fd = zero()
             if ti.static(with_beta):
-                fd = stiffness_damping(b, n, i, f[i], prog.fprev, beta, kappa, dt)
+                fd = damping_force(b, n, i, f[i], beta, kappa, dt)
                 net -= fd
             v_old = v[i]
             v[i] += hd * (prog.minv[n, i, i] * net - alpha * v[i])
@@ -215,7 +253,7 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
             fd = _vars([zero() for _ in ti.static(range(6))])
             if ti.static(with_beta):
                 for i in ti.static(range(6)):
-                    fd[i] = stiffness_damping(b, n, i, fi[i], prog.fprev, beta, kappa, dt)
+                    fd[i] = damping_force(b, n, i, fi[i], beta, kappa, dt)
                     net[i] -= fd[i]
             fa = _vars([zero() for _ in ti.static(range(6))])
             q = ti.Matrix.zero(ti.f64, 6, W)
@@ -317,8 +355,9 @@ def large_deformation_kernels(prog, ops: NodeOps) -> GeometryKernels:
                         fi, fe = reduced_forces(b, n, Rm)
                         for i in ti.static(range(6)):
                             prog.fres[b, n, i] = fi[i] - fe[i]
-                            if ti.static(with_beta):
+                            if ti.static(with_beta and not k0_damping):
                                 prog.fprev[b, n, i] = fi[i]
 
     return GeometryKernels(node_velocity=node_large, node_position=None, nodes=nodes_large, reset_dead=reset_dead_large,
-                           beam_element=beam_element, truss_element=truss_element, elements=elements, residual=residual)
+                           beam_element=beam_element, truss_element=truss_element, elements=elements, residual=residual,
+                           node_rate=initial_tangent_rate if k0_damping else None)

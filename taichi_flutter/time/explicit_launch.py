@@ -38,6 +38,7 @@ class GeometryKernels:
     truss_element: Optional[Callable]  # (b, t)
     elements: Optional[Callable]  # (b): every element of block b
     residual: Optional[Callable]  # kernel: static residual and damping memory (large deformation), or None
+    node_rate: Optional[Callable] = None  # (b, n): per-node part of the element phase (K_0 v), or None
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,8 @@ def launch_kernels(prog, ops: NodeOps, geometry: GeometryKernels, record: Callab
     nodes, reset, node_velocity = geometry.nodes, geometry.reset_dead, geometry.node_velocity
     elements, beam_element, truss_element = geometry.elements, geometry.beam_element, geometry.truss_element
     node_linear_position = geometry.node_position
+    node_rate = geometry.node_rate
+    has_rate = node_rate is not None
 
     @ti.func
     def settle(b, step):
@@ -144,6 +147,9 @@ def launch_kernels(prog, ops: NodeOps, geometry: GeometryKernels, record: Callab
                         beam_element(b, c + j * EA)
                     for j in range((T - c + EA - 1) // EA):
                         truss_element(b, c + j * EA)
+                    if ti.static(has_rate):
+                        for j in range((N - c + EA - 1) // EA):
+                            node_rate(b, c + j * EA)
         elif r < N1_END:
             c = r - A_END
             for b in range(B):
@@ -197,6 +203,9 @@ def launch_kernels(prog, ops: NodeOps, geometry: GeometryKernels, record: Callab
         if ti.static(not linear and T > 0):
             for b, t in ti.ndrange(B, T):
                 truss_element(b, t)
+        if ti.static(has_rate):
+            for b, n in ti.ndrange(B, N):
+                node_rate(b, n)
         for b, n in ti.ndrange(B, N):
             node_velocity(b, n, t0 + s * dt, dt, h, prog.alpha[b], prog.beta[b], prog.kappa[b], prog.alive[b])
         if ti.static(linear):

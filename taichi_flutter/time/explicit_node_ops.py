@@ -41,6 +41,7 @@ class NodeOps:
     mass_times: Callable  # (n, 6-tuple) -> M x
     check: Callable  # (b, n, x, w2): mark lanes that left the bounds
     stiffness_damping: Callable  # (b, n, i, f, prev, beta, kappa, dt) -> damping force of DOF i
+    damping_filter: Callable  # (b, n, i, fb, kappa) -> the damping force fb of DOF i as the solver applies it
     plugin_forces: Callable  # (b, n, t, q, qd) -> the plug-ins' forces at node n (6 lane vectors)
     plugin_advance: Callable  # (b, n, t, dt, q_old, q_new, qd_new): the plug-ins' state update
     account: Callable  # (b, n, hd, alpha, vm, fi, fe, fd, fa, u_old, u_mid): energy account of a step
@@ -113,11 +114,18 @@ def node_ops(prog) -> NodeOps:
         ``lowpass``, that force through the first-order low-pass filter ``g += kappa (force - g)``."""
         fb = beta * (f - prev[b, n, i]) / dt
         prev[b, n, i] = f
+        return damping_filter(b, n, i, fb, kappa)
+
+    @ti.func
+    def damping_filter(b, n, i, fb, kappa):
+        """The stiffness-proportional damping force ``fb`` of DOF i at node n as applied: as it is
+        (``rayleigh``) or through the first-order low-pass filter ``g += kappa (fb - g)`` (``lowpass``)."""
+        out = fb
         if ti.static(prog.lowpass):
             g = prog.fdamp[b, n, i] + kappa * (fb - prog.fdamp[b, n, i])
             prog.fdamp[b, n, i] = g
-            fb = g
-        return fb
+            out = g
+        return out
 
     @ti.func
     def mass_times(n, x: ti.template()):
@@ -181,5 +189,5 @@ def node_ops(prog) -> NodeOps:
 
     return NodeOps(zero=zero, load_R=load_R, store_R=store_R, load3=load3, store3=store3, node_scalar3=node_scalar3,
                    minv6=minv6, mass6=mass6, mass_times=mass_times, check=check,
-                   stiffness_damping=stiffness_damping, plugin_forces=plugin_forces, plugin_advance=plugin_advance,
-                   account=account)
+                   stiffness_damping=stiffness_damping, damping_filter=damping_filter, plugin_forces=plugin_forces,
+                   plugin_advance=plugin_advance, account=account)

@@ -76,7 +76,8 @@ class ExplicitPlan:
     spring : (N, 6) N/m, N m/rad nodal springs;
     fdead : (N, 6) N, N m the dead load (constant stiffness: reduced and placed as ``f0``);
     corotational : the element data (large deformation), else None;
-    constant : the constant stiffness (linear, stress stiffening), else None.
+    constant : the constant stiffness (linear, stress stiffening) or, in large deformation with the
+        stiffness damping on the initial tangent, that tangent (its ``f0`` unused); else None.
     """
 
     N: int
@@ -197,9 +198,11 @@ def constant_stiffness_plan(system, state0, geometry: Geometry, f_dead) -> tuple
     return plan, (P @ (T0.T @ f_dead)).reshape(N, 6)
 
 
-def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin_nodes) -> ExplicitPlan:
+def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin_nodes,
+                  initial_tangent: bool = False) -> ExplicitPlan:
     """The plan of a program of ``system`` in ``geometry`` from ``state0`` (slaves placed), dead load
-    ``f_dead`` (6 N,), the nodes the plug-ins load ``plugin_nodes``."""
+    ``f_dead`` (6 N,), the nodes the plug-ins load ``plugin_nodes``; ``initial_tangent``: large deformation
+    also gets the tangent at ``state0`` (the stress-stiffening one) for its stiffness damping."""
     model, dm = system.model, system.dofs
     N, X = model.n_nodes, model.coords
     kind = node_kinds(system, plugin_nodes)
@@ -216,6 +219,8 @@ def explicit_plan(system, state0, geometry: Geometry, f_dead: np.ndarray, plugin
         constant, fdead = constant_stiffness_plan(system, state0, geometry, f_dead)
     else:
         corotational, fdead = corotational_plan(model), f_dead.reshape(N, 6).copy()
+        if initial_tangent:
+            constant = constant_stiffness_plan(system, state0, Geometry.STRESS_STIFFENING, f_dead)[0]
     return ExplicitPlan(N=N, kind=kind, free=free, m6=M6, minv=inverse_masses(model, kind, free, M6),
                         sl_ptr=np.cumsum(sl_ptr),
                         sl_idx=dm.slaves[order], r0=r0, u0=state0.u.copy(),

@@ -188,8 +188,10 @@ class ImplicitSolver:
         geometry = Geometry.of(geometry)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt!r}")
-        if rayleigh_stiffness not in ("committed", "initial"):
-            raise ValueError(f"rayleigh_stiffness must be 'committed' or 'initial', got {rayleigh_stiffness!r}")
+        from ..fem.damping import RAYLEIGH_STIFFNESS
+
+        if rayleigh_stiffness not in RAYLEIGH_STIFFNESS:
+            raise ValueError(f"rayleigh_stiffness must be one of {RAYLEIGH_STIFFNESS}, got {rayleigh_stiffness!r}")
         if newton not in ("full", "modified"):
             raise ValueError(f"newton must be 'full' or 'modified', got {newton!r}")
         if predictor not in ("auto", "acceleration", "velocity", "displacement"):

@@ -14,7 +14,11 @@ Per deck node and case (paper Eqs. 23-33):
 * forces per unit span ``F = Ma x'' + Ca x' + Ka x + q Df W phi`` interpolated between the bracketing
   amplitude levels (Eq. 33), times the node's tributary length (:func:`taichi_flutter.model.deck.
   tributary_lengths`, the same lumping as the frequency domain), applied in the fixed wind frame
-  (``conventions.AERO_LOADS``: L -> +FZ, D -> +FY, M -> -MX).
+  (``conventions.AERO_LOADS``: L -> +FZ, D -> +FY, M -> -MX). The stiffness term ``Ka x`` (the RF
+  constant terms, whose limit is the quasi-steady static load of Eqs. 35-37) acts on the total twist,
+  mean included (``mean_angle="included"``, the paper's model), or on the twist about the tracker's
+  running mean (``"excluded"``: a self-excited force with no mean part; a sensitivity option,
+  docs/self-excited-forces.md).
 
 The velocity and acceleration terms in an explicit step
 --------------------------------------------------------
@@ -43,7 +47,7 @@ import taichi as ti
 from .. import conventions as cv
 from ..aero import ti_funcs as tf
 from ..aero.fd import MOTION_INDEX
-from ..aero.timedomain import TRACKER_SIZE, TimeDomainRF
+from ..aero.timedomain import MEAN_ANGLE, TRACKER_SIZE, TimeDomainRF
 from ..model.deck import deck_arc_length, deck_nodes, tributary_lengths
 from .explicit_plugins import NodalForcePlugin, cases_from_lanes, lanes_from_cases
 
@@ -81,11 +85,14 @@ class SelfExcitedForces(NodalForcePlugin):
     smoothing : tracker weight of each new half-cycle estimate, in (0, 1]
     tracker_interval : sampling interval of the tracker (s)
     reference_u : (N, 3) displacement of the dead-load state (the tributary lengths are taken there)
+    mean_angle : ``"included"`` (default): the stiffness term ``Ka x`` acts on the total twist;
+        ``"excluded"``: on the twist about the tracker's running mean (needs a torsion-tracked RF model;
+        explicit solver only: the implicit hook and driver refuse it)
     """
 
     def __init__(self, model, rf, speeds, *, rho: float = cv.AIR_DENSITY, group: str = "deck",
                  frozen_amplitude=None, initial_amplitude=0.0, smoothing: float = 0.5,
-                 tracker_interval: float = TRACKER_INTERVAL, reference_u=None):
+                 tracker_interval: float = TRACKER_INTERVAL, reference_u=None, mean_angle: str = "included"):
         super().__init__(deck_nodes(model, group))
         self.model = model
         self.rf = rf
@@ -106,6 +113,12 @@ class SelfExcitedForces(NodalForcePlugin):
         self.smoothing = float(smoothing)
         self.tracker_interval = float(tracker_interval)
         self.amp_motion = MOTION_INDEX[rf.amplitude_dof]
+        if mean_angle not in MEAN_ANGLE:
+            raise ValueError(f"mean_angle {mean_angle!r}: use {' or '.join(MEAN_ANGLE)}")
+        if mean_angle == "excluded" and self.amp_motion != MOTION_INDEX["alpha"]:
+            raise ValueError(f"{rf.source_path}: mean_angle 'excluded' needs the torsion tracked (the RF levels "
+                             f"are in {rf.amplitude_dof}, whose tracker has no mean twist)")
+        self.mean_angle = mean_angle
         nk = len(self.nodes)
         if frozen_amplitude is None:
             self.frozen = None
@@ -226,6 +239,8 @@ class SelfExcitedForces(NodalForcePlugin):
             xd += 0.5 * self.aux[row, _DT] * acc  # v(n - 1/2) + dt/2 a(n - 1)
             kk, g1, flag = tf.rf_bracket(rf, self._amplitude(row, lane))
             Ma, Ca, Ka = tf.rf_matrices(rf, kk, g1, U, self.B, self.rho)
+            if ti.static(self.mean_angle == "excluded"):
+                x = tf.about_mean(x, self.amp_motion, self.trk[row, 5])
             f = self.trib[k] * (Ma @ acc + Ca @ xd + Ka @ x + tf.rf_lag_force(rf, self.phi, row, kk, g1, U,
                                                                              self.B, self.rho))
             F[_DL, w] = _SL * f[0]
@@ -305,6 +320,7 @@ class SelfExcitedForces(NodalForcePlugin):
         amp = self.tracked_amplitude()
         lo, hi = float(self.td.amplitudes[0]), float(self.td.amplitudes[-1])
         return {"rf": str(self.rf.source_path), "rho": self.rho, "B": self.B, "deck_nodes": len(self.nodes),
+                "mean_angle": self.mean_angle,
                 "lag_states_per_node": int(self.td.n_states), "amplitude_levels": [lo, hi],
                 "added_mass_ratio_max": self.added_mass_ratio,
                 "cases": [{"speed": float(self.speeds[c]),

@@ -49,6 +49,9 @@ class ImplicitSelfExcited:
     def __init__(self, model, rf, speed: float, *, frozen_amplitude=None, **kw):
         self.config = SelfExcitedForces(model, rf, [float(speed)], frozen_amplitude=frozen_amplitude, **kw)
         cfg = self.config
+        if cfg.mean_angle != "included":
+            raise ValueError(f"mean_angle {cfg.mean_angle!r}: the implicit hook applies the stiffness term to the "
+                             "total twist only (the explicit plug-in's sensitivity option)")
         self.model, self.nodes, self.nk = model, cfg.nodes, cfg.nk
         self.speed, self.B, self.rho = float(speed), cfg.B, cfg.rho
         self.rf_fields = cfg.rf_fields

@@ -63,6 +63,32 @@ def test_damping_model_option_is_carried_by_the_spec_to_the_solver(tmp_path):
     assert read_results(out).attrs["damping_model"] == "rayleigh"
 
 
+def test_rayleigh_stiffness_and_mean_angle_are_carried_by_the_spec(tmp_path, capsys):
+    """``--rayleigh-stiffness initial`` and ``--mean-angle excluded`` are spec fields (absent by default, so
+    earlier hashes stand); the results file names the tangent the run's damping used; a bad
+    ``wind.mean_angle`` is refused naming the field and the value."""
+    default, initial = tmp_path / "default.toml", tmp_path / "initial.toml"
+    assert main(options("--write-spec", str(default))) == 0
+    assert main(options("--rayleigh-stiffness", "initial", "--write-spec", str(initial))) == 0
+    a, b = load_spec(default), load_spec(initial)
+    assert a.rayleigh_stiffness is None and "rayleigh_stiffness" not in default.read_text()
+    assert b.rayleigh_stiffness == "initial" and a.sha256() != b.sha256()
+    out = tmp_path / "initial.h5"
+    assert main(["run", "--spec", str(initial), "-o", str(out), "--quiet"]) == 0
+    assert read_results(out).attrs["rayleigh_stiffness"] == "initial"
+    wind = tmp_path / "wind.toml"
+    assert main(["run", str(MODEL), "--duration", "0.3", "--rf", str(RF), "--speeds", "40", "--mean-angle",
+                 "excluded", "--write-spec", str(wind), "--quiet"]) == 0
+    assert load_spec(wind).wind.mean_angle == "excluded"
+    bad = _edit(wind, 'mean_angle = "excluded"', 'mean_angle = "halved"')
+    capsys.readouterr()
+    assert main(["run", "--spec", str(bad), "-o", str(tmp_path / "never.h5"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "wind.mean_angle = 'halved'" in err and "included or excluded" in err, err
+    assert main(["run", str(MODEL), "--duration", "0.3", "--mean-angle", "excluded", "--quiet"]) == 2
+    assert "--mean-angle needs --rf" in capsys.readouterr().err
+
+
 def test_layout_option_is_carried_by_the_spec_to_the_solver(tmp_path, capsys):
     """``--layout cooperative`` is a spec field (another hash; absent, the TOML has no ``layout`` key, so the
     hashes of earlier specs stand); the results file names the layout and threads the solver ran."""
@@ -185,6 +211,8 @@ BAD = [
      ["start_motions = 'none.npz'", "no such file"]),
     ('modes = 20', 'modes = 20\ndamping_model = "viscous"', ["damping_model = 'viscous'", "unknown damping model"]),
     ('modes = 20', 'modes = 20\nlayout = "diagonal"', ["layout = 'diagonal'", "unknown kernel layout"]),
+    ('modes = 20', 'modes = 20\nrayleigh_stiffness = "current"', ["rayleigh_stiffness = 'current'",
+                                                                   "use committed or initial"]),
 ]
 
 

@@ -230,3 +230,73 @@ def test_implicit_hook_growth_rate_matches_full_mode_and_converges_in_dt(deck, r
             assert xi == pytest.approx(p.damping, rel=0.02)
             assert lam.imag / (2 * np.pi) == pytest.approx(p.frequency, rel=0.005)
     assert errors[0] > errors[1] > errors[2], errors
+
+
+def test_mean_angle_excluded_leaves_the_static_twist_structural(deck, rf):
+    """A static wind moment (C_M = 0.01, a step at t = 0) on the uniform deck at 0.8 U_c, 5 % damping, RF
+    frozen at 2 deg, linear geometry: the settled mean mid-span twist (the last 3 torsional periods of 16)
+    equals the static solution ``(K - K_aero) x = F`` with the RF stiffness term on the nodes
+    (``mean_angle="included"``, Eqs. 35-37: the quasi-steady aerodynamic stiffness acts on the mean) and
+    ``K x = F`` (``"excluded"``: the stiffness term acts on the twist about the tracked mean, so the mean
+    sees no aerodynamic stiffness), each within 0.5 % (what is left of the step's oscillation after 16
+    periods at 5 %, e^-5 = 0.7 % of the mean, averaged over whole periods; the tracker's mean of a decaying
+    oscillation lags by a fraction of that; measured 1e-4). The two differ by the aerodynamic share of the
+    torsional stiffness (7.6 % here)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from taichi_flutter import conventions as cv
+    from taichi_flutter.fem.state import StructuralState
+    from taichi_flutter.fem.system import StructuralSystem
+    from taichi_flutter.time.static_wind import static_wind_forces, static_wind_load
+
+    A, xi = np.deg2rad(2.0), 0.05
+    prob = build_problem(deck, decks.B, n_modes=12, geometry="linear", load_case=None)
+    j = prob.resolve_mode(int(np.argmax([k == "T" for k in prob.kinds])) + 1)
+    Uc = linear_flutter(FullModeSolver(prob, rf), np.arange(10.0, 61.0, 5.0), [j], amplitude=A).critical_speed
+    U = 0.8 * Uc
+    w_t, w_v = float(prob.modes.omega[j]), float(prob.modes.omega[0])
+    # reference: the linear static solution with and without the RF stiffness term at A on the deck nodes
+    system = StructuralSystem(deck)
+    state0 = StructuralState.initial(deck)
+    K = system.initial_tangent(state0, "linear")
+    T0 = system.dofs.transformation(state0)
+    nodes, forces = static_wind_forces(deck, [U], 0.0, 0.0, 0.01, decks.B)
+    F = np.zeros(6 * deck.n_nodes)
+    F[(6 * nodes[:, None] + np.arange(6)).ravel()] = forces[0].ravel()
+    pl0 = SelfExcitedForces(deck, rf, [U], frozen_amplitude=A)
+    amps = pl0.td.amplitudes
+    k = min(int(np.searchsorted(amps, A, side="right")) - 1, len(amps) - 2)
+    Ka = pl0.td.matrices(np.array([k]), np.array([(A - amps[k]) / (amps[k + 1] - amps[k])]), np.array([U]),
+                         decks.B, pl0.rho)[2][0]
+    sgn = {m: cv.AERO_KINEMATICS[m] for m in cv.AERO_MOTIONS}
+    lds = {f: cv.AERO_LOADS[f] for f in cv.AERO_FORCES}
+    rows, cols, vals = [], [], []
+    for n, trib in zip(pl0.nodes, pl0.tributary):
+        for fi, f in enumerate(cv.AERO_FORCES):
+            for xi_, m in enumerate(cv.AERO_MOTIONS):
+                rows.append(6 * n + lds[f][1])
+                cols.append(6 * n + sgn[m][1])
+                vals.append(trib * lds[f][0] * Ka[fi, xi_] * sgn[m][0])
+    Kaero = sp.csr_matrix((vals, (rows, cols)), shape=(6 * deck.n_nodes,) * 2)
+    mid = nodes[len(nodes) // 2]
+    ref = {}
+    for name, Kt in (("included", K - T0.T @ Kaero @ T0), ("excluded", K)):
+        ref[name] = (T0 @ spla.spsolve(sp.csc_matrix(Kt), T0.T @ F))[6 * mid + 3]
+    got = {}
+    for name in ("included", "excluded"):
+        pl = SelfExcitedForces(deck, rf, [U], frozen_amplitude=A, mean_angle=name)
+        rec = Recorder([mid], ("rx",), every=5)
+        solver = ExplicitSolver(deck, 1, "linear", damping=(xi, w_v, w_t), recorders=[rec],
+                                plugins=[pl, static_wind_load(deck, [U], 0.0, 0.0, 0.01, decks.B)])
+        dt = solver.resolve_dt("auto")
+        period = 2 * np.pi / w_t
+        solver.run(int(16 * period / dt), dt)
+        last = rec.t >= rec.t[-1] - 3 * period
+        got[name] = float(np.mean(rec.data[0, last, 0]))
+        solver.close()
+    for name in got:
+        assert got[name] == pytest.approx(ref[name], rel=5e-3), (name, got, ref)
+    assert abs(ref["included"] / ref["excluded"] - 1) > 0.05
+    with pytest.raises(ValueError, match="mean_angle"):
+        SelfExcitedForces(deck, rf, [U], mean_angle="none")
