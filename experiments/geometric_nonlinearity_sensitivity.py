@@ -1,6 +1,7 @@
 """What makes large deformation matter: the large-deformation minus stress-stiffening (LD - SS) difference of
 the stable mid-span torsional amplitude, the mean mid-span uplift and the 2 f0 / 3 f0 components at 32-40
-m/s (xi = 0), as one modelling choice at a time is changed from the shipped paper_1650m model (issue 13).
+m/s (xi = 0; the damping variants at 0.3 %), as one modelling choice at a time is changed from the shipped
+paper_1650m model (issue 13).
 
     python experiments/geometric_nonlinearity_sensitivity.py [--variants baseline,hangers_tc]
         [--speeds 32:40:2] [--duration 150] [--out out/geometric_nonlinearity_sensitivity] [--quick] [--no-run]
@@ -36,12 +37,15 @@ Variants (one choice changed at a time):
   (:func:`taichi_flutter.bridge.variants.with_cluster_bending_inertia`; on paper_1650m, whose anchors lie at
   the spine's level, yaw inertia m y^2 only): whether that yaw inertia is what makes ``polar_anchors``
   differ in large deformation (the rigid cluster's body-frame inertia turns with the twist, so the yaw
-  inertia enters the rotation about the deck's vertical-bending axis as sin^2 of the twist).
-
-Not here (see docs/results.md): the RF constant terms with/without the deck's mean angle (the RF has no
-constant term; its quasi-steady static part acts on the total twist, mean included, and taking the mean
-out needs a change inside the self-excited-force plug-in), and damping on the initial tangent (the kernel
-branch comes after them).
+  inertia enters the rotation about the deck's vertical-bending axis as sin^2 of the twist);
+* ``rf_mean_excluded`` -- the RF constant terms (the stiffness term ``Ka x``, whose limit is the quasi-
+  steady static load of Eqs. 35-37) act on the twist about the tracker's running mean instead of on the
+  total twist (``wind.mean_angle = "excluded"``): the self-excited forces have no mean part, so the mean
+  twist the motion produces gets no aerodynamic stiffness;
+* ``damped_0.3`` -- the baseline at xi = 0.3 % (the paper's cases 5-6; the reference of the next one);
+* ``damped_0.3_initial_tangent`` -- the same with the Rayleigh stiffness term on the initial (dead-load)
+  tangent, ``beta K_0 v``, instead of the current one (``rayleigh_stiffness = "initial"``; large
+  deformation only: stress stiffening has one tangent, so its rows equal ``damped_0.3``'s).
 
 Settling: every speed starts in its frequency-domain LCO, so the run only has to move from there to its
 own LCO; each row carries the settled flag (the last cycles' amplitudes within 1 %), the drift per cycle
@@ -91,6 +95,9 @@ class Variant:
     polar_mass_at: str = "spine"  # the bridge builder's deck.polar_mass_at
     anchor_yaw_inertia: bool = False  # + the "anchors" clusters' inertia about y, z at the spine nodes
     duration_factor: float = 1.0  # x --duration (the static wind's step load needs a longer settling)
+    damping: float = 0.0  # structural damping ratio of the Rayleigh modes
+    rf_mean_angle: str | None = None  # the batches' wind.mean_angle (None: "included")
+    rayleigh_stiffness: str | None = None  # the damped batches' rayleigh_stiffness (None: "committed")
 
 
 VARIANTS = {
@@ -106,6 +113,13 @@ VARIANTS = {
                              polar_mass_at="anchors"),
     "spine_yaw_inertia": Variant("spine_yaw_inertia", "baseline plus, at the spine nodes, the yaw (and pitch) "
                                  "inertia of polar_anchors' anchor masses", anchor_yaw_inertia=True),
+    "rf_mean_excluded": Variant("rf_mean_excluded", "RF stiffness term (constant terms, Eq. 37) on the twist about "
+                                "its tracked mean, not on the total twist", rf_mean_angle="excluded"),
+    "damped_0.3": Variant("damped_0.3", "baseline at xi = 0.3 % (Rayleigh stiffness term on the current tangent)",
+                          damping=0.003),
+    "damped_0.3_initial_tangent": Variant("damped_0.3_initial_tangent", "xi = 0.3 %, Rayleigh stiffness term on "
+                                          "the initial (dead-load) tangent", damping=0.003,
+                                          rayleigh_stiffness="initial"),
 }
 
 
@@ -150,7 +164,9 @@ def run_variant(variant: Variant, model_path: Path, speeds, duration: float, out
     path = variant_model(model_path, variant, outdir) if allow_run else (
         outdir / "model.toml" if (outdir / "model.toml").is_file() else model_path)
     config = StudyConfig(str(path), str(ps.RF), np.asarray(speeds, float),
-                         dampings=(0.0,), duration=duration * variant.duration_factor, start="lco", reuse=True, **kw)
+                         dampings=(variant.damping,), duration=duration * variant.duration_factor, start="lco",
+                         reuse=True, rf_mean_angle=variant.rf_mean_angle,
+                         rayleigh_stiffness=variant.rayleigh_stiffness, **kw)
     t0 = time.perf_counter()
     if not allow_run:
         return read_variant(config, outdir), time.perf_counter() - t0
@@ -171,10 +187,11 @@ def read_variant(config, outdir: Path) -> dict:
 
     model, rf = load_model(config.model_path), load_rf(config.aero_path, lambda s: None)
     out = {}
+    xi = config.dampings[0]
     for geom in GEOMS:
-        run = load_time_run(batch_path(outdir, geom, 0.0), model, config, geom, 0.0)
+        run = load_time_run(batch_path(outdir, geom, xi), model, config, geom, xi)
         if run is None:
-            raise SystemExit(f"{batch_path(outdir, geom, 0.0)} is missing or was run with other settings; "
+            raise SystemExit(f"{batch_path(outdir, geom, xi)} is missing or was run with other settings; "
                              f"not running it (--no-run)")
         out[geom] = analyse_run(run, config, rf)["cases"]
     return out
@@ -264,7 +281,8 @@ def variant_rows(td: dict, variant: Variant) -> list:
         diff = {k: (ld[k] - ss[k]) if ss.get(k) is not None and ld.get(k) is not None else None for k in DIFF_KEYS}
         rel = (100.0 * diff["alpha_amplitude_deg"] / ss["alpha_amplitude_deg"]
                if diff["alpha_amplitude_deg"] is not None and ss["alpha_amplitude_deg"] else None)
-        rows.append({"variant": variant.name, "speed": float(U), "stress_stiffening": ss, "large_deformation": ld,
+        rows.append({"variant": variant.name, "damping": variant.damping, "speed": float(U),
+                     "stress_stiffening": ss, "large_deformation": ld,
                      "ld_minus_ss": diff, "ld_minus_ss_amplitude_percent": rel,
                      "both_settled": bool(ss.get("settled") and ld.get("settled"))})
     return rows
@@ -272,7 +290,7 @@ def variant_rows(td: dict, variant: Variant) -> list:
 
 def markdown(rows: list, variants: dict) -> str:
     f = lambda v, s="{:.4g}": "-" if v is None else s.format(v)  # noqa: E731
-    out = ["# LD - SS at xi = 0, per modelling choice (mid-span)", "",
+    out = ["# LD - SS per modelling choice (mid-span; xi = 0 unless the variant says)", "",
            "alpha: stable torsional amplitude (deg); h mean: mean vertical displacement (m, + up); "
            "2f0, 3f0: harmonic components of the torsion (deg). `*`: a geometry not settled (last cycles not "
            "within 1 %; its A_inf is in the JSON).", "",
@@ -324,8 +342,8 @@ def plot(out: Path, rows: list, variants: dict, written: list):
     axes[0, 0].axhline(0.0, color="k", lw=0.6)
     axes[0, 0].legend(fontsize=7)
     axes[0, 1].legend(fontsize=5, ncol=2)
-    fig.suptitle("paper_1650m, xi = 0, LCO starts: large deformation vs stress stiffening per modelling choice "
-                 "(SS dashed, LD solid; open = not settled)", fontsize=9)
+    fig.suptitle("paper_1650m, LCO starts (xi = 0 unless the variant says): large deformation vs stress "
+                 "stiffening per modelling choice (SS dashed, LD solid; open = not settled)", fontsize=9)
     fg._save(fig, out / f"{NAME}.png", written)
 
 
@@ -372,9 +390,12 @@ def main(argv=None):
 
     write_json(out / f"{NAME}.json", {
         "experiment": NAME, "model": str(model_path), "rf": str(ps.RF), "speeds": list(map(float, speeds)),
-        "duration_s": duration, "damping": 0.0, "start": "lco",
+        "duration_s": duration, "start": "lco",
         "variants": {k: {"description": v.description, "hangers_tension_only": v.hangers_tension_only,
                          "static_wind_angle_deg": v.static_wind_angle_deg, "polar_mass_at": v.polar_mass_at,
+                         "anchor_yaw_inertia": v.anchor_yaw_inertia, "damping": v.damping,
+                         "rf_mean_angle": v.rf_mean_angle or "included",
+                         "rayleigh_stiffness": v.rayleigh_stiffness or "committed",
                          "duration_s": duration * v.duration_factor, "wall_s": walls[k]}
                      for k, v in variants.items()},
         "rows": rows, "figures": figures, "wall_s": time.perf_counter() - t0,

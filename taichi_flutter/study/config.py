@@ -47,6 +47,9 @@ class StudyConfig:
     reuse : take a batch from its results file in the output directory when that file was run with the
         same run spec (re-analysis), or resume it from its checkpoint (a study interrupted inside a batch)
     checkpoint_every : simulated seconds between a batch's checkpoints (``results_*.ckpt.h5``)
+    rf_mean_angle : the batches' ``wind.mean_angle`` (None: the RF stiffness term acts on the mean twist too)
+    rayleigh_stiffness : the damped batches' ``rayleigh_stiffness`` (None: the current tangent in large
+        deformation); both modelling options of the sensitivity study (docs/run-spec.md)
     """
 
     model_path: str
@@ -70,6 +73,8 @@ class StudyConfig:
     quick: bool = False
     reuse: bool = False
     checkpoint_every: float = 60.0
+    rf_mean_angle: str | None = None
+    rayleigh_stiffness: str | None = None
 
     def __post_init__(self):
         self.speeds = np.atleast_1d(np.asarray(self.speeds, dtype=float))
@@ -99,6 +104,13 @@ class StudyConfig:
             raise ValueError("amplitudes must be positive and ascending")
         if not self.checkpoint_every > 0:
             raise ValueError(f"checkpoint interval {self.checkpoint_every!r} s must be > 0")
+        from taichi_flutter.aero.timedomain import MEAN_ANGLE
+        from taichi_flutter.fem.damping import RAYLEIGH_STIFFNESS
+
+        if self.rf_mean_angle not in (None,) + MEAN_ANGLE:
+            raise ValueError(f"rf_mean_angle {self.rf_mean_angle!r}: use {' or '.join(MEAN_ANGLE)}")
+        if self.rayleigh_stiffness not in (None,) + RAYLEIGH_STIFFNESS:
+            raise ValueError(f"rayleigh_stiffness {self.rayleigh_stiffness!r}: use {' or '.join(RAYLEIGH_STIFFNESS)}")
         if self.work_speed is None:
             self.work_speed = float(self.speeds[-1])
 
@@ -135,6 +147,7 @@ class StudyConfig:
                 "amplitudes_deg": self.amplitudes_deg.tolist(),
                 "deck_rate_hz": self.deck_rate, "mid_rate_hz": self.mid_rate, "rho": self.rho,
                 "work_speed": self.work_speed, "quick": self.quick, "reuse": self.reuse,
+                "rf_mean_angle": self.rf_mean_angle, "rayleigh_stiffness": self.rayleigh_stiffness,
                 "checkpoint_every_s": self.checkpoint_every}
 
 
