@@ -184,7 +184,8 @@ def stored_config(stored: dict):
                        start_factor=stored.get("start_factor", 1.0), damped_speeds=stored.get("damped_speeds"),
                        amplitudes_deg=stored["amplitudes_deg"], deck_rate=stored["deck_rate_hz"],
                        mid_rate=stored["mid_rate_hz"], rho=stored["rho"], work_speed=stored["work_speed"],
-                       quick=stored["quick"], reuse=True)
+                       quick=stored["quick"], reuse=True, rf_mean_angle=stored.get("rf_mean_angle"),
+                       rayleigh_stiffness=stored.get("rayleigh_stiffness"))
 
 
 def load_or_run(study_dir=None, quick: bool = False, *, allow_run: bool = True, any_study: bool = False,
