@@ -139,6 +139,40 @@ def rf_lag_advance(rf: ti.template(), phi: ti.template(), row: ti.i32, U: ti.f64
 
 
 @ti.func
+def cycle_mean_update(cm: ti.template(), row: ti.i32, x: ti.f64, new_minimum: ti.i32, guess: ti.f64):
+    """One cycle-mean update of ``row`` (``timedomain.cycle_mean_step``, the NumPy reference)."""
+    s = cm[row, 0]
+    n = cm[row, 1]
+    mean = cm[row, 2]
+    armed = cm[row, 3]
+    prev = cm[row, 4]
+    started = cm[row, 5]
+    cycles = cm[row, 6]
+    if cycles == 0.0:
+        mean = guess
+    if armed != 0.0 and prev < mean and mean <= x:
+        if started != 0.0:
+            mean = s / n
+            cycles += 1.0
+        s = 0.0
+        n = 0.0
+        started = 1.0
+        armed = 0.0
+    if started != 0.0:
+        s += x
+        n += 1.0
+    if new_minimum != 0:
+        armed = 1.0
+    cm[row, 0] = s
+    cm[row, 1] = n
+    cm[row, 2] = mean
+    cm[row, 3] = armed
+    cm[row, 4] = x
+    cm[row, 5] = started
+    cm[row, 6] = cycles
+
+
+@ti.func
 def tracker_update(trk: ti.template(), row: ti.i32, x: ti.f64, w: ti.f64) -> ti.f64:
     """One amplitude-tracker update (``timedomain.tracker_step``); returns the tracked amplitude."""
     x1 = trk[row, 0]

@@ -47,8 +47,10 @@ from taichi_flutter.aero.rational_function import RFModel
 TRACKER_FIELDS = ("x1", "x2", "ext", "ext_type", "amp", "mean", "n_est", "n_samples")
 TRACKER_SIZE = len(TRACKER_FIELDS)
 #: whether the stiffness term (the RF constant terms, Eq. 37) acts on the deck's mean twist: "included" (the
-#: quasi-steady static load of Eqs. 35-36 on the mean too) or "excluded" (on the twist about the tracked mean)
+#: quasi-steady static load of Eqs. 35-36 on the mean too) or "excluded" (on the twist about its cycle mean)
 MEAN_ANGLE = ("included", "excluded")
+CYCLE_MEAN_FIELDS = ("sum", "count", "mean", "armed", "prev", "open", "cycles")
+CYCLE_MEAN_SIZE = len(CYCLE_MEAN_FIELDS)
 
 
 class TimeDomainRF:
@@ -179,6 +181,34 @@ class AmplitudeTracker:
         for i in range(st.shape[0]):
             tracker_step(st[i], float(x[i]), self.w)
         return self.amplitude
+
+
+def cycle_mean_step(st, x, new_minimum, guess):
+    """One update of the cycle-mean estimator, state ``st`` (CYCLE_MEAN_FIELDS), with sample ``x`` (in place);
+    ``new_minimum``: the amplitude tracker registered a new minimum at this sample; ``guess``: the mean until
+    the first whole cycle is in (the tracker's midpoint of the extrema).
+
+    The mean of a signal over its last whole cycle: the average of the samples from one upward crossing of
+    the mean estimate to the next (a crossing counts once the tracker has seen a minimum since the last
+    one, so ripple at the crossing cannot start a new cycle). The window's ends lie where the signal is at
+    its mean, so they cost (pi/2) A (dt/T)^2 (A the amplitude, dt the sampling interval, T the period),
+    not the A dt/T of ends at the extrema; and every harmonic averages out, whereas the midpoint of
+    successive extrema (the tracker's ``mean``) is off by the even harmonics at the extrema
+    (docs/self-excited-forces.md)."""
+    s, n, mean, armed, prev, started, cycles = st
+    if cycles == 0:
+        mean = guess
+    if armed and prev < mean <= x:
+        if started:
+            mean = s / n
+            cycles += 1.0
+        s, n, started, armed = 0.0, 0.0, 1.0, 0.0
+    if started:
+        s += x
+        n += 1.0
+    if new_minimum:
+        armed = 1.0
+    st[:] = (s, n, mean, armed, x, started, cycles)
 
 
 def tracker_step(st, x, w):

@@ -16,9 +16,9 @@ Per deck node and case (paper Eqs. 23-33):
   tributary_lengths`, the same lumping as the frequency domain), applied in the fixed wind frame
   (``conventions.AERO_LOADS``: L -> +FZ, D -> +FY, M -> -MX). The stiffness term ``Ka x`` (the RF
   constant terms, whose limit is the quasi-steady static load of Eqs. 35-37) acts on the total twist,
-  mean included (``mean_angle="included"``, the paper's model), or on the twist about the tracker's
-  running mean (``"excluded"``: a self-excited force with no mean part; a sensitivity option,
-  docs/self-excited-forces.md).
+  mean included (``mean_angle="included"``, the paper's model), or on the twist about its mean over the
+  last whole cycle (``"excluded"``: a self-excited force with no mean part; a sensitivity option;
+  ``timedomain.cycle_mean_step``, docs/self-excited-forces.md).
 
 The velocity and acceleration terms in an explicit step
 --------------------------------------------------------
@@ -47,7 +47,7 @@ import taichi as ti
 from .. import conventions as cv
 from ..aero import ti_funcs as tf
 from ..aero.fd import MOTION_INDEX
-from ..aero.timedomain import MEAN_ANGLE, TRACKER_SIZE, TimeDomainRF
+from ..aero.timedomain import CYCLE_MEAN_SIZE, MEAN_ANGLE, TRACKER_SIZE, TimeDomainRF
 from ..model.deck import deck_arc_length, deck_nodes, tributary_lengths
 from .explicit_plugins import NodalForcePlugin, cases_from_lanes, lanes_from_cases
 
@@ -86,7 +86,7 @@ class SelfExcitedForces(NodalForcePlugin):
     tracker_interval : sampling interval of the tracker (s)
     reference_u : (N, 3) displacement of the dead-load state (the tributary lengths are taken there)
     mean_angle : ``"included"`` (default): the stiffness term ``Ka x`` acts on the total twist;
-        ``"excluded"``: on the twist about the tracker's running mean (needs a torsion-tracked RF model;
+        ``"excluded"``: on the twist about its mean over the last whole cycle (needs a torsion-tracked RF model;
         explicit solver only: the implicit hook and driver refuse it)
     """
 
@@ -134,7 +134,8 @@ class SelfExcitedForces(NodalForcePlugin):
         self.x = deck_arc_length(model, self.nodes, reference_u, group)
         self.tributary = tributary_lengths(self.x)
         self.nk = nk
-        self.state_size = self.td.n_states + TRACKER_SIZE + _AUX
+        cycle_mean = CYCLE_MEAN_SIZE if mean_angle == "excluded" else 0
+        self.state_size = self.td.n_states + TRACKER_SIZE + _AUX + cycle_mean
         self.rf_fields = tf.TiRF(self.td)  # before the solver opens its FieldsBuilder
         self.added_mass_ratio = None
 
@@ -183,6 +184,9 @@ class SelfExcitedForces(NodalForcePlugin):
         fb.dense(ti.ij, (rows, self.td.n_states)).place(self.phi)
         fb.dense(ti.ij, (rows, TRACKER_SIZE)).place(self.trk)
         fb.dense(ti.ij, (rows, _AUX)).place(self.aux)
+        if self.mean_angle == "excluded":  # the cycle-mean estimator of the tracked coordinate
+            self.cm = ti.field(ti.f64)
+            fb.dense(ti.ij, (rows, CYCLE_MEAN_SIZE)).place(self.cm)
         self.U = ti.field(ti.f64)
         self.frz = ti.field(ti.f64)
         fb.dense(ti.i, (n_blocks * lanes,)).place(self.U, self.frz)
@@ -206,6 +210,8 @@ class SelfExcitedForces(NodalForcePlugin):
         trk[:, :, 4] = self.initial_amplitude
         self.trk.from_numpy(self._rows(trk))
         self.aux.fill(0.0)
+        if self.mean_angle == "excluded":
+            self.cm.fill(0.0)
         U = lanes_from_cases(self.speeds, self.n_blocks, self.lanes).reshape(-1)
         self.U.from_numpy(np.ascontiguousarray(U))
         frz = np.full(C, -1.0) if self.frozen is None else self.frozen
@@ -240,7 +246,7 @@ class SelfExcitedForces(NodalForcePlugin):
             kk, g1, flag = tf.rf_bracket(rf, self._amplitude(row, lane))
             Ma, Ca, Ka = tf.rf_matrices(rf, kk, g1, U, self.B, self.rho)
             if ti.static(self.mean_angle == "excluded"):
-                x = tf.about_mean(x, self.amp_motion, self.trk[row, 5])
+                x = tf.about_mean(x, self.amp_motion, self.cm[row, 2])
             f = self.trib[k] * (Ma @ acc + Ca @ xd + Ka @ x + tf.rf_lag_force(rf, self.phi, row, kk, g1, U,
                                                                              self.B, self.rho))
             F[_DL, w] = _SL * f[0]
@@ -274,18 +280,31 @@ class SelfExcitedForces(NodalForcePlugin):
             tau = self.aux[row, _TAU] + dt
             if tau >= self.tracker_interval * (1.0 - 1e-9):
                 tau = 0.0
+                before = self.trk[row, 3]  # the kind of the last extremum (-1 minimum, +1 maximum)
                 tf.tracker_update(self.trk, row, x1[self.amp_motion], self.smoothing)
+                if ti.static(self.mean_angle == "excluded"):
+                    new_min = 0
+                    if self.trk[row, 3] == -1.0 and before != -1.0:
+                        new_min = 1
+                    tf.cycle_mean_update(self.cm, row, x1[self.amp_motion], new_min, self.trk[row, 5])
             self.aux[row, _TAU] = tau
 
     # --- host side ---------------------------------------------------------------------------------
     def get_state(self) -> dict:
-        return {"lag_states": self._cases(self.phi.to_numpy()), "tracker": self._cases(self.trk.to_numpy()),
-                "aux": self._cases(self.aux.to_numpy())}
+        st = {"lag_states": self._cases(self.phi.to_numpy()), "tracker": self._cases(self.trk.to_numpy()),
+              "aux": self._cases(self.aux.to_numpy())}
+        if self.mean_angle == "excluded":
+            st["cycle_mean"] = self._cases(self.cm.to_numpy())
+        return st
 
     def set_state(self, state: dict):
         self.phi.from_numpy(self._rows(np.asarray(state["lag_states"], dtype=np.float64)))
         self.trk.from_numpy(self._rows(np.asarray(state["tracker"], dtype=np.float64)))
         self.aux.from_numpy(self._rows(np.asarray(state["aux"], dtype=np.float64)))
+        if self.mean_angle == "excluded":
+            if "cycle_mean" not in state:
+                raise ValueError("the plug-in state has no cycle_mean (saved with mean_angle 'included')")
+            self.cm.from_numpy(self._rows(np.asarray(state["cycle_mean"], dtype=np.float64)))
 
     def set_mode_lag_states(self, lam, deck_motion):
         """Start every case from the steady lag states of a complex-exponential deck motion.
@@ -307,8 +326,15 @@ class SelfExcitedForces(NodalForcePlugin):
         return self._cases(self.trk.to_numpy())[:, :, 4]
 
     def tracked_mean(self) -> np.ndarray:
-        """(C, n_deck) running-mean estimate of the tracked coordinate."""
+        """(C, n_deck) running-mean estimate of the tracked coordinate (midpoint of successive extrema)."""
         return self._cases(self.trk.to_numpy())[:, :, 5]
+
+    def stiffness_mean(self) -> np.ndarray:
+        """(C, n_deck) the mean the stiffness term is taken about: the last whole cycle's mean of the tracked
+        coordinate with ``mean_angle="excluded"`` (rad for torsion), zero with ``"included"``."""
+        if self.mean_angle != "excluded":
+            return np.zeros((self.n_cases, self.nk))
+        return self._cases(self.cm.to_numpy())[:, :, 2]
 
     def range_counts(self) -> tuple[np.ndarray, np.ndarray]:
         """(C, n_deck) steps whose amplitude was below / above the RF levels (end level held)."""

@@ -214,3 +214,55 @@ def test_steady_lag_states_of_a_growing_oscillation(jones_rf_shared):
         phi = td.advance(phi, X[i][None], X[i + 1][None], np.array([U]), B, dt)
     ref = td.steady_lag_states(lam * np.exp(0j), x0 * np.exp(lam * t[-1]), U, B)
     assert np.abs(phi[0] - ref).max() < 1e-6 * np.abs(ref).max()
+
+
+def test_cycle_mean_of_a_signal_with_harmonics_and_taichi_match():
+    """x = m + A sin(w t) + a2 cos(2 w t + 0.4) + a3 sin(3 w t) sampled 47.3 times a cycle (not a whole
+    number: the window's ends fall anywhere between samples), fed with the tracker's minima: after the first
+    whole cycles the cycle mean is m within (pi/2) S (dt/T)^2, S = A + 2 a2 + 3 a3 the largest slope / w at
+    the crossings (``cycle_mean_step``'s window ends at the mean crossings; 9e-4 here, measured 2.9e-4, and
+    1e-16 at a whole 50 samples a cycle), while the midpoint of the extrema (the tracker's ``mean``) is off
+    by the even harmonic at the extrema (a2 cos 0.4 = 0.09). The Taichi function gives the NumPy
+    reference's numbers to 1e-14 (same arithmetic, one order of operations)."""
+    import taichi as ti
+
+    from taichi_flutter.aero import ti_funcs as tf
+    from taichi_flutter.aero.timedomain import CYCLE_MEAN_SIZE, cycle_mean_step
+
+    A, m, a2, a3, T = 1.0, 0.05, 0.1, 0.03, 1.0
+    dt = T / 47.3
+    t = np.arange(0, 12 * T, dt)
+    x = m + A * np.sin(2 * np.pi * t / T) + a2 * np.cos(4 * np.pi * t / T + 0.4) + a3 * np.sin(6 * np.pi * t / T)
+    tr = AmplitudeTracker(1)
+    st = np.zeros(CYCLE_MEAN_SIZE)
+    means, new_min, guesses = [], [], []
+    for v in x:
+        before = tr.state[0, 3]
+        tr.update([v])
+        nm = tr.state[0, 3] == -1.0 and before != -1.0
+        new_min.append(nm)
+        guesses.append(tr.mean[0])
+        cycle_mean_step(st, v, nm, tr.mean[0])
+        means.append(st[2])
+    means = np.array(means)
+    late = t > 4 * T
+    assert np.abs(means[late] - m).max() < np.pi / 2 * (A + 2 * a2 + 3 * a3) * (dt / T) ** 2
+    assert abs(tr.mean[0] - m) > 0.05  # the extrema midpoint's bias the cycle mean avoids
+    cm = ti.field(ti.f64, shape=(1, CYCLE_MEAN_SIZE))
+    xf = ti.field(ti.f64, shape=len(x))
+    nf = ti.field(ti.i32, shape=len(x))
+    gf = ti.field(ti.f64, shape=len(x))
+    out = ti.field(ti.f64, shape=len(x))
+    xf.from_numpy(x)
+    nf.from_numpy(np.array(new_min, dtype=np.int32))
+    gf.from_numpy(np.array(guesses))
+
+    @ti.kernel
+    def go():
+        for r in range(1):
+            for i in range(xf.shape[0]):
+                tf.cycle_mean_update(cm, r, xf[i], nf[i], gf[i])
+                out[i] = cm[r, 2]
+
+    go()
+    np.testing.assert_allclose(out.to_numpy(), means, rtol=1e-14, atol=1e-15)

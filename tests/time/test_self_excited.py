@@ -237,8 +237,8 @@ def test_mean_angle_excluded_leaves_the_static_twist_structural(deck, rf):
     frozen at 2 deg, linear geometry: the settled mean mid-span twist (the last 3 torsional periods of 16)
     equals the static solution ``(K - K_aero) x = F`` with the RF stiffness term on the nodes
     (``mean_angle="included"``, Eqs. 35-37: the quasi-steady aerodynamic stiffness acts on the mean) and
-    ``K x = F`` (``"excluded"``: the stiffness term acts on the twist about the tracked mean, so the mean
-    sees no aerodynamic stiffness), each within 0.5 % (what is left of the step's oscillation after 16
+    ``K x = F`` (``"excluded"``: the stiffness term acts on the twist about its cycle mean, so the mean
+    sees no aerodynamic stiffness, and that cycle mean is the record's), each within 0.5 % (what is left of the step's oscillation after 16
     periods at 5 %, e^-5 = 0.7 % of the mean, averaged over whole periods; the tracker's mean of a decaying
     oscillation lags by a fraction of that; measured 1e-4). The two differ by the aerodynamic share of the
     torsional stiffness (7.6 % here)."""
@@ -294,6 +294,9 @@ def test_mean_angle_excluded_leaves_the_static_twist_structural(deck, rf):
         solver.run(int(16 * period / dt), dt)
         last = rec.t >= rec.t[-1] - 3 * period
         got[name] = float(np.mean(rec.data[0, last, 0]))
+        if name == "excluded":  # the mean the stiffness term was taken about (alpha = -rx at mid-span)
+            k = int(np.flatnonzero(pl.nodes == mid)[0])
+            assert -pl.stiffness_mean()[0, k] == pytest.approx(got[name], rel=5e-3)
         solver.close()
     for name in got:
         assert got[name] == pytest.approx(ref[name], rel=5e-3), (name, got, ref)
