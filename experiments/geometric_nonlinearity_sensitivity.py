@@ -58,8 +58,10 @@ Cost (paper_1650m, 5 speeds): per variant ~1 min frequency domain + 2 batches (t
 static-wind variants in this process, one after another). With ``--duration 200`` (the table in
 docs/results.md) the five took 59 min on the 2-core Intel Xeon at 2.6 GHz (2026-12-23, warm cache for
 the study's kernels, partly beside other jobs), most of it the static-wind variants' 400 s and their
-cold compiles; the default 150 s takes about three quarters of that. A variant whose results match is
-read back (its frequency domain still runs: ~1 min); ``--no-run`` only reads them (seconds).
+cold compiles; the default 150 s takes about three quarters of that. On the 2-core AMD EPYC (4-lane
+kernels, 2026-12-25), 36-40 m/s, 200 s: a xi = 0 variant 2.5-4.5 min, a damped one 5.5-6 min (with a cold
+compile of its LD kernel), beside the test suite. A variant whose results match is read back (its
+frequency domain still runs: ~20-60 s); ``--no-run`` only reads them (seconds).
 
 Output (``--out``): ``geometric_nonlinearity_sensitivity.json`` and ``.md`` (the table),
 ``geometric_nonlinearity_sensitivity.png``, and per variant its study directory.
