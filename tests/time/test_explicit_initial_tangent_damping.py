@@ -1,6 +1,6 @@
-"""The explicit solver's stiffness damping on the initial tangent in large deformation
-(``rayleigh_stiffness="initial"``: ``beta K_0 v``, docs/explicit-solver.md, "Damping") against closed forms:
-the energy a taut string dissipates at a large amplitude, and the Rayleigh ratio of a cantilever's modes."""
+"""Stiffness damping on the initial tangent in large deformation (``rayleigh_stiffness="initial"``: ``beta
+K_0 v``, docs/explicit-solver.md, "Damping") against closed forms: the energy a taut string dissipates at a
+large amplitude (explicit and implicit solvers), and the Rayleigh ratio of a cantilever's modes."""
 
 import numpy as np
 import pytest
@@ -121,3 +121,45 @@ def test_rayleigh_stiffness_is_checked():
     model, _ = _string()
     with pytest.raises(ValueError, match="rayleigh_stiffness"):
         ExplicitSolver(model, 1, "large-deformation", rayleigh=(0.0, 1e-3), rayleigh_stiffness="current")
+
+
+def _string_energy(model, mid, u, v):
+    """Kinetic + strain energy (J) of the string's mass at displacement u (3,), velocity v (3,): the two
+    trusses' strain energy EA / (2 L0) (l - L0)^2 from their unstressed length L0 = L / (1 + N0 / EA)."""
+    L0 = L / (1.0 + N0 / EA)
+    x = model.coords[mid] + u
+    e = 0.5 * MASS * float(v @ v)
+    for end in (np.zeros(3), np.array([2 * L, 0.0, 0.0])):
+        e += 0.5 * EA / L0 * (np.linalg.norm(x - end) - L0) ** 2
+    return e
+
+
+@pytest.mark.parametrize("rayleigh_stiffness", ["initial", "committed"])
+def test_implicit_string_dissipation_against_the_closed_form_energy(rayleigh_stiffness):
+    """The implicit solver's option of the same name (Newmark average acceleration, h = T/100 at the large
+    amplitude): the energy the string loses (kinetic + strain energy in closed form, no solver account)
+    equals ``beta int v . K_0 v dt`` of the recorded velocities (trapezoid) within 1 % with the initial
+    tangent (the scheme's energy identity holds to O((w h)^2) for the nonlinear string: measured -0.14 %,
+    -0.034 % at T/200); the committed tangent loses more than 10 % beyond that (7.23 kJ against 6.16 kJ, as
+    the explicit solver's 7.20 against 6.14 kJ)."""
+    from taichi_flutter.fem.system import StructuralSystem
+    from taichi_flutter.time.implicit import ImplicitSolver, Recorder as ImplicitRecorder, newmark
+
+    model, mid_id = _string()
+    mid = int(np.flatnonzero(model.node_ids == mid_id)[0])
+    beta = 2 * 0.01 / np.sqrt(2 * N0 / (L * MASS))
+    h, duration = 2 * np.pi / 77.0 / 100, 1.5
+    solver = ImplicitSolver(StructuralSystem(model), h, newmark(), geometry="large-deformation",
+                            rayleigh=(0.0, beta), rayleigh_stiffness=rayleigh_stiffness)
+    d = np.zeros((model.n_nodes, 6))
+    d[mid, 2] = 0.2 * L
+    res = solver.run(solver.initial(displacement=d), int(duration / h), ImplicitRecorder([mid]))
+    u, v = res.displacement[:, 0, :3], res.velocity[:, 0, :3]
+    lost = _string_energy(model, mid, u[0], v[0]) - _string_energy(model, mid, u[-1], v[-1])
+    k0 = np.array([2 * EA / L, 0.0, 2 * N0 / L])
+    power = (k0 * v ** 2).sum(axis=1)
+    expected = beta * float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(res.t)))
+    if rayleigh_stiffness == "initial":
+        assert lost == pytest.approx(expected, rel=1e-2)
+    else:
+        assert lost > 1.1 * expected
