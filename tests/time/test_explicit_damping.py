@@ -117,7 +117,8 @@ def test_paper_damped_lco_lowpass_equals_rayleigh(geometry):
     from taichi_flutter.study.config import StudyConfig
     from taichi_flutter.study.frequency_cases import frequency_cases
     from taichi_flutter.study.runner import load_rf
-    from taichi_flutter.study.time_cases import lco_motions, mid_span_node
+    from taichi_flutter.runs.recorders import mid_span_node
+    from taichi_flutter.study.time_cases import lco_motions
     from taichi_flutter.time.flutter_start import explicit_start
     from taichi_flutter.time.self_excited import SelfExcitedForces
     from pathlib import Path
