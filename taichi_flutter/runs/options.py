@@ -67,7 +67,7 @@ def register_batch_options(p):
                    help="large deformation: the tangent of the Rayleigh stiffness term, committed (default: the "
                         "current one) or initial (the dead-load state's; docs/explicit-solver.md)")
     p.add_argument("--layout", default=None, metavar="LAYOUT",
-                   help="how the explicit solver's CPU threads share a batch: blocks (a thread per block of 8 "
+                   help="how the explicit solver's CPU threads share a batch: blocks (a thread per block of 2-8 "
                         "cases), cooperative (every thread on every block) or parallel (the GPU's); default: the "
                         "solver's choice (docs/explicit-solver.md, Performance layout)")
     p.add_argument("--rf", default=None, metavar="RF.toml",
