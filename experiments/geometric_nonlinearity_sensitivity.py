@@ -116,7 +116,7 @@ VARIANTS = {
     "spine_yaw_inertia": Variant("spine_yaw_inertia", "baseline plus, at the spine nodes, the yaw (and pitch) "
                                  "inertia of polar_anchors' anchor masses", anchor_yaw_inertia=True),
     "rf_mean_excluded": Variant("rf_mean_excluded", "RF stiffness term (constant terms, Eq. 37) on the twist about "
-                                "its tracked mean, not on the total twist", rf_mean_angle="excluded"),
+                                "its mean over the last whole cycle, not on the total twist", rf_mean_angle="excluded"),
     "damped_0.3": Variant("damped_0.3", "baseline at xi = 0.3 % (Rayleigh stiffness term on the current tangent)",
                           damping=0.003),
     "damped_0.3_initial_tangent": Variant("damped_0.3_initial_tangent", "xi = 0.3 %, Rayleigh stiffness term on "

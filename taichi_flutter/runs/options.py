@@ -80,7 +80,8 @@ def register_batch_options(p):
                         "(verification against the frequency domain)")
     p.add_argument("--mean-angle", default=None, choices=MEAN_ANGLE,
                    help="whether the RF stiffness term acts on the deck's mean twist: included (default, the "
-                        "paper's Eqs. 35-37) or excluded (about the tracked mean; docs/self-excited-forces.md)")
+                        "paper's Eqs. 35-37) or excluded (about its last whole cycle's mean; "
+                        "docs/self-excited-forces.md)")
     p.add_argument("--record", action="append", default=None, metavar="SPEC",
                    help="recorder: nodes=GROUP|mid|all|ID+ID..,dofs=uz+rx+...,every=0.02s|STEPS[,name=NAME]; "
                         "repeatable (default: the deck mid-span node, all DOFs, every 0.02 s, and the deck "

@@ -99,7 +99,7 @@ class WindSpec:
     density (kg/m^3) and, optionally, the amplitude at which the RF coefficients are frozen (SI, in
     ``frozen_amplitude_unit``: rad for an RF model with torsion levels, m for heave levels); ``mean_angle``:
     whether the stiffness term acts on the deck's mean twist (None: ``included``, the paper's model;
-    ``excluded``: about the tracked mean; docs/self-excited-forces.md)."""
+    ``excluded``: about its mean over the last whole cycle; docs/self-excited-forces.md)."""
 
     rf: str
     rf_sha256: str

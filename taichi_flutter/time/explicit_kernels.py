@@ -68,7 +68,8 @@ class ExplicitProgram:
         # large deformation: the stiffness damping on the initial tangent, beta K_0 v (plan.constant holds K_0)
         self.k0_damping = bool(initial_tangent_damping) and self.with_beta and not self.linear
         if self.k0_damping and plan.constant is None:
-            raise ValueError("initial-tangent damping needs the plan's initial tangent (explicit_plan(initial_tangent=True))")
+            raise ValueError("initial-tangent damping needs the plan's initial tangent "
+                             "(explicit_plan(initial_tangent=True))")
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
         if layout != "blocks" and assembly != "gather":
