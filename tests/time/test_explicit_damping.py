@@ -103,7 +103,7 @@ def test_free_decay_of_three_modes(model):
         assert dt > 3 * ref.resolve_dt("auto")
 
 
-@pytest.mark.slow  # paper_1650m, 2 geometries x 2 damping models x 150 s (Rayleigh at 0.19 ms): ~30 min
+@pytest.mark.slow  # paper_1650m, 2 geometries x 2 damping models x 150 s (Rayleigh at 0.19 ms): 2 min 51 s (-n 2)
 @pytest.mark.parametrize("geometry", ["stress-stiffening", "large-deformation"])
 def test_paper_damped_lco_lowpass_equals_rayleigh(geometry):
     """Paper Table 7 cases 5-6 (xi = 0.3 % on V-S-1 and T-S-1) at 40 m/s, started in the frequency-domain
