@@ -18,9 +18,9 @@ time-step limit: ``docs/explicit-solver.md``. In short:
   directional derivative of the internal force along the motion of the last step (exact for the
   constant geometries, second order for large deformation), so it grows with the amplitude where the
   tangent does (paper Fig. 17b); ``rayleigh_stiffness="initial"``: ``beta K_0 v(n-1/2)`` with the tangent
-  of the initial (dead-load) state in large deformation too; by default (``damping_model="lowpass"``) the ``beta`` term passes a
-  first-order low-pass filter of cut-off 20 x the higher Rayleigh frequency, so that it no longer sets the
-  time step (the two Rayleigh modes keep their ratios exactly);
+  of the initial (dead-load) state in large deformation too; by default (``damping_model="lowpass"``) the
+  ``beta`` term passes a first-order low-pass filter of cut-off 20 x the higher Rayleigh frequency, so
+  that it no longer sets the time step (the two Rayleigh modes keep their ratios exactly);
 * kernel layouts: a thread per case block (default on a CPU), all threads on every block
   (``layout="cooperative"``), one launch per step over cases x elements / nodes (default on CUDA);
 * ``dt="auto"``: :data:`~taichi_flutter.time.explicit_stability.SAFETY` x the damped element-bound limit;
@@ -418,9 +418,10 @@ class ExplicitSolver:
         if rayleigh_stiffness not in RAYLEIGH_STIFFNESS:
             raise ValueError(f"rayleigh_stiffness must be one of {RAYLEIGH_STIFFNESS}, got {rayleigh_stiffness!r}")
         self.rayleigh_stiffness = rayleigh_stiffness
-        k0 = rayleigh_stiffness == "initial" and not self.geometry.constant_stiffness
         kd = kernel_damping(*self.rayleigh, damping_model, damping_cutoff, damping_frequencies)
         self.alpha, self.beta, self.cutoff = kd.alpha, kd.beta, kd.cutoff
+        with_beta = bool(np.any(self.beta != 0.0))
+        k0 = rayleigh_stiffness == "initial" and not self.geometry.constant_stiffness and with_beta
         self.plugins = list(plugins)
         self.recorders = list(recorders)
         self.initial = (initial or StructuralState.initial(self.model)).copy()
@@ -431,7 +432,7 @@ class ExplicitSolver:
         self._check_nodes()
         self.plan: ExplicitPlan = explicit_plan(self.system, self.initial, self.geometry, self.f_dead,
                                                 [n for pl in self.plugins for n in pl.nodes],
-                                                initial_tangent=k0 and bool(np.any(self.beta != 0.0)))
+                                                initial_tangent=k0)
         for pl in self.plugins:
             pl.validate(self.plan)
         self.chunk = int(chunk)
@@ -447,7 +448,7 @@ class ExplicitSolver:
 
         t0 = _time.perf_counter()
         self.program = ExplicitProgram(self.plan, self.n_blocks, self.lanes, self.geometry,
-                                       with_beta=bool(np.any(self.beta != 0.0)), plugins=self.plugins,
+                                       with_beta=with_beta, plugins=self.plugins,
                                        recorders=self.recorders, assembly=assembly, bound=self.bound,
                                        omega_bound=omega_bound, lowpass=damping_model == "lowpass",
                                        layout=self.layout, n_threads=self.threads, energy_every=self.energy_every,
