@@ -52,7 +52,9 @@ def isotropic_girder(model):
 
 
 def main(argv=None):
+    from taichi_flutter import conventions as cv
     from taichi_flutter.commands._common import write_json
+    from taichi_flutter.fem import rotations
     from taichi_flutter.fem.state import StructuralState
     from taichi_flutter.fem.system import StructuralSystem
     from taichi_flutter.model.toml_io import load_model
@@ -105,7 +107,8 @@ def main(argv=None):
         st = solver.get_state()
         v = np.concatenate([st.v[0], st.omega[0]], axis=1).ravel()[free]
         state = StructuralState(st.u[0].copy(), st.R[0].copy())
-        twist.append(float(np.rad2deg(-np.arctan2(st.R[0][mid][2, 1], st.R[0][mid][2, 2]))))
+        rot = rotations.np_log_so3(st.R[0][mid])  # the rotation vector; alpha from the conventions
+        twist.append(float(np.rad2deg(cv.aero_kinematics(np.concatenate([st.u[0][mid], rot]))["alpha"])))
         for k, s in systems.items():
             Kt = s.initial_tangent(state, "stress-stiffening", f_ext=f_dead[k])
             forms[f"{k}_K0"].append(float(v @ (K0[k] @ v)))
