@@ -12,6 +12,7 @@ from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 from taichi_flutter.time.explicit_stability import damped_limit, lowpass_limit, lowpass_step_matrix
 
+from tests.helpers.decay import log_decrement_ratio
 from tests.helpers.models import unit_cantilever
 
 
@@ -86,17 +87,8 @@ def test_free_decay_of_three_modes(model):
         rec.clear()
         n = int(6.5 * period / dt)
         solver.run(n, dt, state=solver.initial_state(mode=m, amplitude=1e-3, modes=modes))
-        d = rec.data[0]
-        z = d[:, np.argmax(np.abs(d).max(axis=0))]
-        z = z / np.abs(z).max()
-        pk = [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1] and z[i] > 0.05]
-        amp = []
-        for i in pk:  # parabola through the three samples around each peak
-            y0, y1, y2 = z[i - 1], z[i], z[i + 1]
-            amp.append(y1 - 0.125 * (y2 - y0) ** 2 / (y2 - 2 * y1 + y0))
-        slope = np.polyfit(np.arange(len(amp)), np.log(amp), 1)[0]
-        got = -slope / np.sqrt(4 * np.pi**2 + slope**2)
-        assert len(amp) >= 5
+        got, n_peaks = log_decrement_ratio(rec.data[0])
+        assert n_peaks >= 5
         assert got == pytest.approx(rayleigh_damping_ratio(w[m], a, b), rel=0.02), (m, got)
     if model == "lowpass":
         ref = ExplicitSolver(system, 1, "linear", damping=(xi, w[0], w[4]), damping_model="rayleigh")

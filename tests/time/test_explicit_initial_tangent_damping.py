@@ -11,6 +11,7 @@ from taichi_flutter.fem.system import StructuralSystem
 from taichi_flutter.model.model_builder import ModelBuilder
 from taichi_flutter.time.explicit import ExplicitSolver, Recorder
 
+from tests.helpers.decay import log_decrement_ratio
 from tests.helpers.models import unit_cantilever
 
 L, N0, EA, MASS = 10.0, 1.0e4, 1.0e6, 1.0  # half length (m), pretension (N), axial stiffness (N), mass (kg)
@@ -85,15 +86,9 @@ def test_cantilever_modes_decay_at_the_rayleigh_ratio():
         rec.clear()
         solver.run(int(6.5 * 2 * np.pi / w[m] / dt), dt, state=solver.initial_state(mode=m, amplitude=1e-4,
                                                                                         modes=modes))
-        d = rec.data[0]
-        z = d[:, np.argmax(np.abs(d).max(axis=0))]
-        z = z / np.abs(z).max()
-        pk = [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1] and z[i] > 0.05]
-        amp = [z[i] - 0.125 * (z[i + 1] - z[i - 1]) ** 2 / (z[i + 1] - 2 * z[i] + z[i - 1]) for i in pk]
-        slope = np.polyfit(np.arange(len(amp)), np.log(amp), 1)[0]
-        assert len(amp) >= 5
-        assert -slope / np.sqrt(4 * np.pi ** 2 + slope ** 2) == pytest.approx(rayleigh_damping_ratio(w[m], a, b),
-                                                                             rel=0.02), m
+        got, n_peaks = log_decrement_ratio(rec.data[0])
+        assert n_peaks >= 5
+        assert got == pytest.approx(rayleigh_damping_ratio(w[m], a, b), rel=0.02), m
     solver.close()
 
 
